@@ -1,0 +1,129 @@
+"""The interface every blending strategy implements.
+
+A strategy maps an operating point (demanded deceleration, speed, SoC, grip;
+scalars or arrays that broadcast) to four tyre forces: friction and
+regenerative, front and rear. Forces are positive when braking, in N.
+
+What the motors can take at that point comes from a :class:`RegenCapacity`
+(the powertrain and battery limits); without one, regen is unlimited, which is
+the design view of the thesis' figures in section 2.6.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar, Protocol
+
+import numpy as np
+
+from blendopt.params import FrictionBrakes
+from blendopt.vehicle import VehicleModel
+
+
+@dataclass(frozen=True, slots=True)
+class BrakeSplit:
+    """Tyre brake forces of one or many operating points [N]."""
+
+    friction_front_n: np.ndarray
+    friction_rear_n: np.ndarray
+    regen_front_n: np.ndarray
+    regen_rear_n: np.ndarray
+
+    @property
+    def front_n(self) -> np.ndarray:
+        return self.friction_front_n + self.regen_front_n
+
+    @property
+    def rear_n(self) -> np.ndarray:
+        return self.friction_rear_n + self.regen_rear_n
+
+    @property
+    def regen_n(self) -> np.ndarray:
+        return self.regen_front_n + self.regen_rear_n
+
+    @property
+    def friction_n(self) -> np.ndarray:
+        return self.friction_front_n + self.friction_rear_n
+
+    @property
+    def total_n(self) -> np.ndarray:
+        return self.front_n + self.rear_n
+
+    def as_dict(self) -> dict[str, float | list[float]]:
+        """Plain numbers (scalars for a single point) with the JSON key names."""
+        out = {}
+        for key in ("friction_front_n", "friction_rear_n", "regen_front_n", "regen_rear_n"):
+            value = np.asarray(getattr(self, key), dtype=float)
+            out[key] = float(value) if value.ndim == 0 else value.tolist()
+        return out
+
+
+class RegenCapacity(Protocol):
+    """Largest regenerative tyre force per axle at a speed and SoC [N]."""
+
+    def __call__(self, speed_mps: np.ndarray, soc: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def unlimited_capacity(speed_mps, soc):
+    """No motor or battery limit (design view)."""
+    shape = np.broadcast(np.asarray(speed_mps), np.asarray(soc)).shape
+    return np.full(shape, np.inf), np.full(shape, np.inf)
+
+
+@dataclass(frozen=True, slots=True)
+class OperatingPoint:
+    """Broadcast operating-point arrays."""
+
+    decel_g: np.ndarray
+    speed_mps: np.ndarray
+    soc: np.ndarray
+    mu: np.ndarray
+
+    @classmethod
+    def of(cls, decel_g, speed_mps=0.0, soc=0.5, mu=1.0) -> OperatingPoint:
+        arrays = np.broadcast_arrays(
+            *(np.asarray(x, dtype=float) for x in (decel_g, speed_mps, soc, mu))
+        )
+        return cls(*(np.array(a) for a in arrays))
+
+
+class Strategy(ABC):
+    """A brake-blending strategy.
+
+    Parameters
+    ----------
+    model : VehicleModel
+        Vehicle in its load state.
+    brakes : FrictionBrakes
+        Friction hardware (its fixed K_b split is used by parallel systems).
+    capacity : RegenCapacity, optional
+        Motor and battery limits per axle; unlimited when omitted.
+    """
+
+    name: ClassVar[str]
+    architecture: ClassVar[str]  # "friction", "parallel" or "series"
+    description: ClassVar[str] = ""
+
+    def __init__(self, model: VehicleModel, brakes: FrictionBrakes, capacity: RegenCapacity | None = None):
+        self.model = model
+        self.brakes = brakes
+        self.capacity = capacity or unlimited_capacity
+
+    def split(self, decel_g, speed_mps=0.0, soc=0.5, mu=1.0) -> BrakeSplit:
+        """Forces for demanded deceleration(s) [g] at speed [m/s], SoC [-] and grip [-]."""
+        point = OperatingPoint.of(decel_g, speed_mps, soc, mu)
+        if np.any(point.decel_g < 0) or not np.all(np.isfinite(point.decel_g)):
+            raise ValueError("demanded deceleration must be finite and >= 0 [g]")
+        demand = self.model.brake_force_demand_n(point.decel_g, point.speed_mps)
+        cap_front, cap_rear = self.capacity(point.speed_mps, point.soc)
+        return self._split(point, demand, np.asarray(cap_front, float), np.asarray(cap_rear, float))
+
+    @abstractmethod
+    def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
+        """Split the tyre force ``demand_n`` given the regen capacities per axle."""
+
+    def kb_friction(self, friction_n) -> tuple[np.ndarray, np.ndarray]:
+        """Friction on the fixed hydraulic line (eq. 1.9)."""
+        share = self.brakes.front_share
+        return friction_n * share, friction_n * (1.0 - share)

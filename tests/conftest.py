@@ -1,0 +1,51 @@
+import copy
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+URBAN = ROOT / "problems" / "urban_fwd.toml"
+SHARED = ROOT.parent / "shared"
+
+
+@pytest.fixture(scope="session")
+def urban():
+    from blendopt.problem import load_problem
+
+    return load_problem(URBAN)
+
+
+@pytest.fixture
+def urban_dict():
+    with open(URBAN, "rb") as fh:
+        return copy.deepcopy(tomllib.load(fh))
+
+
+def write_toml(path: Path, data: dict) -> Path:
+    """Minimal TOML writer for test problem variants (tables, numbers, strings, lists)."""
+
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace('"', '\\"') + '"'
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(v)
+
+    lines: list[str] = []
+
+    def emit(prefix, table):
+        scalars = {k: v for k, v in table.items() if not isinstance(v, dict)}
+        subs = {k: v for k, v in table.items() if isinstance(v, dict)}
+        if prefix and (scalars or not subs):
+            lines.append(f"[{prefix}]")
+        for k, v in scalars.items():
+            lines.append(f"{k} = {value(v)}")
+        for k, v in subs.items():
+            emit(f"{prefix}.{k}" if prefix else k, v)
+
+    emit("", data)
+    path.write_text("\n".join(lines) + "\n")
+    return path
