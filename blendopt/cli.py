@@ -160,6 +160,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_split)
 
+    from blendopt import cli_cycles
+
+    cli_cycles.add_commands(sub, _finite_float)
+
     return parser
 
 

@@ -92,6 +92,13 @@ class Table:
             raise self.error(name, f"expected a list of strings, got {value!r}")
         return tuple(value)
 
+    def table_list(self, name: str) -> list[Table]:
+        """An array of tables (``[[section.name]]``)."""
+        value = self._get(name, _MISSING)
+        if not isinstance(value, list) or not value:
+            raise self.error(name, f"expected one or more [[{self.key(name)}]] tables, got {value!r}")
+        return [Table(self.file, f"{self.key(name)}[{i}]", v) for i, v in enumerate(value)]
+
     def has(self, name: str) -> bool:
         return name in self.data
 

@@ -37,14 +37,23 @@ def write_toml(path: Path, data: dict) -> Path:
     lines: list[str] = []
 
     def emit(prefix, table):
-        scalars = {k: v for k, v in table.items() if not isinstance(v, dict)}
+        def is_array_of_tables(v):
+            return isinstance(v, list) and v and all(isinstance(x, dict) for x in v)
+
+        scalars = {k: v for k, v in table.items() if not isinstance(v, dict) and not is_array_of_tables(v)}
         subs = {k: v for k, v in table.items() if isinstance(v, dict)}
-        if prefix and (scalars or not subs):
+        arrays = {k: v for k, v in table.items() if is_array_of_tables(v)}
+        if prefix and (scalars or not (subs or arrays)):
             lines.append(f"[{prefix}]")
         for k, v in scalars.items():
             lines.append(f"{k} = {value(v)}")
         for k, v in subs.items():
             emit(f"{prefix}.{k}" if prefix else k, v)
+        for k, items in arrays.items():
+            for item in items:
+                lines.append(f"[[{prefix}.{k}]]" if prefix else f"[[{k}]]")
+                for kk, vv in item.items():
+                    lines.append(f"{kk} = {value(vv)}")
 
     emit("", data)
     path.write_text("\n".join(lines) + "\n")

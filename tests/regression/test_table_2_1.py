@@ -1,0 +1,25 @@
+"""Thesis Table 2.1 with the urban car on WLTC and NEDC."""
+
+import pandas as pd
+import pytest
+
+from blendopt.cycle_analysis import cycle_stats
+from blendopt.cycles import get_cycle
+from blendopt.vehicle import VehicleModel
+
+from ..conftest import ROOT
+
+TABLE = pd.read_csv(ROOT / "tests/regression/data/thesis_table_2_1.csv", comment="#")
+
+
+@pytest.mark.parametrize("row", TABLE.to_dict("records"), ids=lambda r: r["cycle"])
+def test_table_2_1(urban, row):
+    stats = cycle_stats(VehicleModel.from_problem(urban), get_cycle(row["cycle"]))
+    # printed to whole km/h, to 0.01 g and to whole km: compare at the printed precision
+    assert round(stats["max_speed_kmh"]) == row["max_speed_kmh"]
+    assert round(stats["max_decel_g"], 2) == row["max_decel_g"]
+    assert round(stats["distance_km"]) == row["distance_km"]
+    assert stats["mean_speed_kmh"] == pytest.approx(row["mean_speed_kmh"], abs=0.05)
+    # energies depend on the rolling resistance the thesis does not print: within 5 %
+    for key in ("traction_energy_kwh", "braking_energy_kwh", "braking_share_pct"):
+        assert stats[key] == pytest.approx(row[key], rel=0.05), key
