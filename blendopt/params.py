@@ -285,6 +285,54 @@ class ParallelParams:
             )
 
 
+@dataclass(**_PARAM)
+class BasicParallelParams:
+    """Parallel without regen maximisation (section 2.6.1.2, Fig. 4.4): regen is a fixed
+    ``regen_share`` of the demand, with the same fade cap and ramp-out as the reference."""
+
+    regen_share: float
+    fade_cap_n: float
+    regen_hold_until_g: float
+    regen_zero_at_g: float
+
+    def __post_init__(self) -> None:
+        _open_unit("regen_share", self.regen_share)
+        _positive("fade_cap_n", self.fade_cap_n, "N")
+        _positive("regen_hold_until_g", self.regen_hold_until_g, "g")
+        if not self.regen_hold_until_g < self.regen_zero_at_g:
+            raise ParameterError("regen_zero_at_g", "a deceleration above regen_hold_until_g [g]", self.regen_zero_at_g)
+
+
+@dataclass(**_PARAM)
+class SeriesFwdParams:
+    """Series with the driven axle braking alone below ``regen_only_below_g`` (section 2.6.2.1)."""
+
+    regen_only_below_g: float
+
+    def __post_init__(self) -> None:
+        _positive("regen_only_below_g", self.regen_only_below_g, "g")
+
+
+@dataclass(**_PARAM)
+class SimulationParams:
+    """Drive-cycle simulation settings (chapter 3-4)."""
+
+    initial_soc: float
+    road_grip: float
+    auxiliary_power_w: float
+    forward_step_s: float
+    driver_kp_per_s: float
+    driver_ki_per_s2: float
+
+    def __post_init__(self) -> None:
+        _closed_unit("initial_soc", self.initial_soc)
+        _positive("road_grip", self.road_grip, "-")
+        _nonneg("auxiliary_power_w", self.auxiliary_power_w, "W")
+        _positive("forward_step_s", self.forward_step_s, "s")
+        _positive("driver_kp_per_s", self.driver_kp_per_s, "1/s")
+        _nonneg("driver_ki_per_s2", self.driver_ki_per_s2, "1/s^2")
+
+
 # ---------------------------------------------------------------------------
 # The whole problem
 # ---------------------------------------------------------------------------

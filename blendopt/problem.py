@@ -18,11 +18,13 @@ from blendopt.params import (
     Aero,
     EceR13H,
     Environment,
-    FrictionBrakes,
+    BasicParallelParams,
+        FrictionBrakes,
     LoadState,
     ParallelParams,
     Problem,
     RollingResistance,
+    SeriesFwdParams,
     Vehicle,
 )
 
@@ -244,7 +246,25 @@ def _parallel(t: Table) -> ParallelParams:
     return p
 
 
-_STRATEGY_READERS = {"parallel": _parallel}
+def _parallel_basic(t: Table) -> BasicParallelParams:
+    p = t.build(
+        BasicParallelParams,
+        regen_share=t.number("regen_share"),
+        fade_cap_n=t.number("fade_cap_n"),
+        regen_hold_until_g=t.number("regen_hold_until_g"),
+        regen_zero_at_g=t.number("regen_zero_at_g"),
+    )
+    t.finish()
+    return p
+
+
+def _series_fwd(t: Table) -> SeriesFwdParams:
+    p = t.build(SeriesFwdParams, regen_only_below_g=t.number("regen_only_below_g"))
+    t.finish()
+    return p
+
+
+_STRATEGY_READERS = {"parallel": _parallel, "parallel_basic": _parallel_basic, "series_fwd": _series_fwd}
 
 
 def _strategies(t: Table) -> dict[str, Any]:

@@ -29,6 +29,7 @@ class BrakeSplit:
     friction_rear_n: np.ndarray
     regen_front_n: np.ndarray
     regen_rear_n: np.ndarray
+    grip_limited: np.ndarray | None = None  # where the strategy's own split exceeded grip (ABS/EBD acted)
 
     @property
     def front_n(self) -> np.ndarray:
@@ -66,9 +67,51 @@ class RegenCapacity(Protocol):
 
 
 def unlimited_capacity(speed_mps, soc):
-    """No motor or battery limit (design view)."""
+    """No motor or battery limit on either axle (design view of an all-wheel-drive car)."""
     shape = np.broadcast(np.asarray(speed_mps), np.asarray(soc)).shape
     return np.full(shape, np.inf), np.full(shape, np.inf)
+
+
+@dataclass(frozen=True, slots=True)
+class DesignCapacity:
+    """Unlimited regen on the driven axles, none elsewhere (the design view of section 2.6)."""
+
+    driven_axles: tuple[str, ...]
+
+    def __call__(self, speed_mps, soc):
+        shape = np.broadcast(np.asarray(speed_mps), np.asarray(soc)).shape
+        front = np.full(shape, np.inf if "front" in self.driven_axles else 0.0)
+        rear = np.full(shape, np.inf if "rear" in self.driven_axles else 0.0)
+        return front, rear
+
+
+def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps) -> BrakeSplit:
+    """ABS/EBD: cap each axle at mu F_z; the excess goes to the other axle within its grip.
+
+    A strategy's own split can exceed grip on low-mu roads (a fixed K_b line
+    over-brakes the front below its crossing point). Wheel-slip control then
+    holds that axle at its grip limit and the driver's (or controller's) extra
+    demand raises the other axle's friction. Regen is switched off on an axle
+    under ABS, as production blending controllers do.
+    """
+    d = model.decel_from_brake_force(demand_n, speed_mps)
+    fz1, fz2 = model.axle_loads_n(d, speed_mps)
+    lim1, lim2 = mu * fz1, mu * fz2
+    f1, f2 = split.front_n, split.rear_n
+    tol = 1e-9 * np.maximum(demand_n, 1.0)
+    over1 = f1 > lim1 + tol
+    over2 = f2 > lim2 + tol
+    if not (np.any(over1) or np.any(over2)):
+        return BrakeSplit(split.friction_front_n, split.friction_rear_n, split.regen_front_n, split.regen_rear_n,
+                          np.zeros(np.shape(demand_n), dtype=bool))
+    new1 = np.minimum(f1, lim1)
+    new2 = np.minimum(f2, lim2)
+    add2 = np.minimum(f1 - new1, lim2 - new2)
+    add1 = np.minimum(f2 - new2, lim1 - new1)
+    new1, new2 = new1 + add1, new2 + add2
+    regen1 = np.where(over1, 0.0, np.minimum(split.regen_front_n, new1))
+    regen2 = np.where(over2, 0.0, np.minimum(split.regen_rear_n, new2))
+    return BrakeSplit(new1 - regen1, new2 - regen2, regen1, regen2, over1 | over2)
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,10 +148,19 @@ class Strategy(ABC):
     architecture: ClassVar[str]  # "friction", "parallel" or "series"
     description: ClassVar[str] = ""
 
-    def __init__(self, model: VehicleModel, brakes: FrictionBrakes, capacity: RegenCapacity | None = None):
+    def __init__(
+        self,
+        model: VehicleModel,
+        brakes: FrictionBrakes,
+        capacity: RegenCapacity | None = None,
+        driven_axles: tuple[str, ...] = ("front",),
+        regulation=None,
+    ):
         self.model = model
         self.brakes = brakes
-        self.capacity = capacity or unlimited_capacity
+        self.driven_axles = tuple(driven_axles)
+        self.capacity = capacity or DesignCapacity(self.driven_axles)
+        self.regulation = regulation
 
     def split(self, decel_g, speed_mps=0.0, soc=0.5, mu=1.0) -> BrakeSplit:
         """Forces for demanded deceleration(s) [g] at speed [m/s], SoC [-] and grip [-]."""
@@ -117,7 +169,8 @@ class Strategy(ABC):
             raise ValueError("demanded deceleration must be finite and >= 0 [g]")
         demand = self.model.brake_force_demand_n(point.decel_g, point.speed_mps)
         cap_front, cap_rear = self.capacity(point.speed_mps, point.soc)
-        return self._split(point, demand, np.asarray(cap_front, float), np.asarray(cap_rear, float))
+        own = self._split(point, demand, np.asarray(cap_front, float), np.asarray(cap_rear, float))
+        return enforce_grip(self.model, own, demand, point.mu, point.speed_mps)
 
     @abstractmethod
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:

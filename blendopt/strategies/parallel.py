@@ -35,13 +35,17 @@ class ReferenceParallel(Strategy):
     name = "parallel"
     architecture = "parallel"
     description = "reference parallel: regen alone < 0.1 g, 3500 N fade cap, off at 0.7 g"
-    regen_axle = "front"
 
-    def __init__(self, model, brakes, capacity=None, params: ParallelParams | None = None):
-        super().__init__(model, brakes, capacity)
+    def __init__(self, model, brakes, capacity=None, driven_axles=("front",), regulation=None, params=None):
+        super().__init__(model, brakes, capacity, driven_axles, regulation)
         if params is None:
-            raise ValueError("the parallel strategy needs its [strategies.parallel] parameters")
+            raise ValueError(f"the {self.name} strategy needs its [strategies.{self.name}] parameters")
         self.params = params
+        # the thesis' parallel system regenerates on the front axle; on a rear-driven car, the rear
+        self.regen_axle = "front" if "front" in self.driven_axles else "rear"
+        zz = np.linspace(0.0, 2.0, 4001)
+        self._pedal_grid = zz
+        self._friction_map = zz * self.model.weight_n - self.scheduled_regen_n(zz, zz * self.model.weight_n)
 
     def scheduled_regen_n(self, decel_g, demand_n):
         """Regen the blending map asks for at a demanded deceleration [N] (Fig. 2.20)."""
@@ -52,6 +56,17 @@ class ReferenceParallel(Strategy):
         cap = p.fade_cap_n * ramp
         return np.clip(np.minimum(demand_n - hydraulic, cap), 0.0, None)
 
+    def pedal_compensation_g(self, decel_g, friction_n):
+        """Extra pedal [g] the driver adds so the hydraulic line gives ``friction_n`` (Fig. 2.29).
+
+        The pedal sets the friction the blending map assigns to a deceleration,
+        F(z) - regen(z), a strictly increasing function; when regen falls short
+        the driver presses to the deceleration whose map friction is the one
+        needed. Zero when regen is as scheduled.
+        """
+        pedal = np.interp(np.asarray(friction_n, dtype=float), self._friction_map, self._pedal_grid)
+        return np.maximum(pedal - np.asarray(decel_g, dtype=float), 0.0)
+
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
         cap = cap_front_n if self.regen_axle == "front" else cap_rear_n
         regen = np.minimum(self.scheduled_regen_n(point.decel_g, demand_n), np.maximum(cap, 0.0))
@@ -60,3 +75,21 @@ class ReferenceParallel(Strategy):
         if self.regen_axle == "front":
             return BrakeSplit(front, rear, regen, zero)
         return BrakeSplit(front, rear, zero, regen)
+
+
+class BasicParallel(ReferenceParallel):
+    """Parallel system without regen maximisation (section 2.6.1.2, Fig. 4.4).
+
+    The hydraulic line acts from the first pedal travel; regen on the driven
+    axle adds a fixed share of the demand (capped by the same force-fade cap
+    and ramp-out as the reference parallel), so regen never brakes alone.
+    """
+
+    name = "parallel_basic"
+    description = "parallel without regen maximisation: fixed regen share, friction from the first g"
+
+    def scheduled_regen_n(self, decel_g, demand_n):
+        p = self.params
+        z = np.asarray(decel_g, dtype=float)
+        ramp = np.clip((p.regen_zero_at_g - z) / (p.regen_zero_at_g - p.regen_hold_until_g), 0.0, 1.0)
+        return np.clip(np.minimum(p.regen_share * np.asarray(demand_n, dtype=float), p.fade_cap_n * ramp), 0.0, None)

@@ -1,16 +1,47 @@
+"""Every strategy, over the operating domain: forces sum to the demand, are non-negative,
+respect grip on each axle whenever grip >= the demanded deceleration, and respect the
+regen capacity (motor envelope with fade, battery charge limit at the SoC)."""
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from blendopt.strategies import STRATEGIES, make_strategy
+from blendopt.limits import regen_capacity
+from blendopt.strategies import make_strategy, strategy_names
+
+point = st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 45.0), st.floats(0.0, 1.0), st.floats(0.0, 0.3))
 
 
-@settings(max_examples=100, deadline=None)
-@given(z=st.floats(0.0, 1.2), v=st.floats(0.0, 45.0), name=st.sampled_from(sorted(STRATEGIES)))
-def test_forces_sum_to_demand_and_are_nonnegative(urban, z, v, name):
-    s = make_strategy(name, urban)
-    out = s.split(z, v)
-    demand = s.model.brake_force_demand_n(z, v)
-    assert np.isclose(float(out.total_n), float(demand), rtol=1e-9, atol=1e-6)
+@settings(max_examples=300, deadline=None)
+@given(p=point, name=st.sampled_from(strategy_names()), limited=st.booleans())
+def test_strategy_invariants(urban, p, name, limited):
+    z, v, soc, extra_mu = p
+    mu = z + extra_mu + 1e-3
+    cap = regen_capacity(urban) if limited else None
+    s = make_strategy(name, urban, cap)
+    out = s.split(z, v, soc, mu)
+    demand = float(s.model.brake_force_demand_n(z, v))
+    assert np.isclose(float(out.total_n), demand, rtol=1e-9, atol=1e-6)
     for f in (out.friction_front_n, out.friction_rear_n, out.regen_front_n, out.regen_rear_n):
-        assert float(f) >= 0.0
+        assert float(f) >= -1e-9
+    d = s.model.decel_from_brake_force(demand, v)
+    fz1, fz2 = s.model.axle_loads_n(d, v)
+    assert float(out.front_n) <= mu * float(fz1) * (1 + 1e-9) + 1e-6
+    assert float(out.rear_n) <= mu * float(fz2) * (1 + 1e-9) + 1e-6
+    if cap is not None:
+        c1, c2 = cap(v, soc)
+        assert float(out.regen_front_n) <= float(c1) * (1 + 1e-9) + 1e-9
+        assert float(out.regen_rear_n) <= float(c2) * (1 + 1e-9) + 1e-9
+    assert float(out.regen_rear_n) == 0.0  # front-wheel drive: no rear motor
+
+
+@settings(max_examples=150, deadline=None)
+@given(z=st.floats(0.0, 0.8), v=st.floats(0.0, 45.0), soc=st.floats(0.0, 0.8))
+def test_series_max_regen_recovers_at_least_every_series_heuristic(urban, z, v, soc):
+    cap = regen_capacity(urban)
+    best = make_strategy("series_max_regen", urban, cap).split(z, v, soc, 1.0)
+    for other in ("series_ideal", "series_fwd"):
+        o = make_strategy(other, urban, cap).split(z, v, soc, 1.0)
+        if not bool(o.grip_limited):
+            # series_fwd's all-front split below 0.1 g lies inside max_regen's admissible region
+            assert float(best.regen_n) >= float(o.regen_n) - 1e-6

@@ -1,0 +1,98 @@
+"""Series (brake-by-wire) strategies (sections 2.6.2, 3.5.2): friction on each axle is
+set freely by the controller, so regen can be given priority on the driven axles."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from blendopt import braking
+from blendopt.strategies.base import BrakeSplit, OperatingPoint, Strategy
+
+
+class SeriesIdeal(Strategy):
+    """Follow the ideal curve; regen first on each driven axle, friction makes up the rest."""
+
+    name = "series_ideal"
+    architecture = "series"
+    description = "series on the ideal curve, regen first on the driven axle"
+
+    def _target_front_n(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n):
+        front, _ = braking.ideal_split_n(self.model, demand_n, point.speed_mps)
+        return front
+
+    def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
+        f1 = np.clip(self._target_front_n(point, demand_n, cap_front_n, cap_rear_n), 0.0, demand_n)
+        f2 = demand_n - f1
+        r1 = np.minimum(np.maximum(cap_front_n, 0.0), f1)
+        r2 = np.minimum(np.maximum(cap_rear_n, 0.0), f2)
+        return BrakeSplit(f1 - r1, f2 - r2, r1, r2)
+
+
+class SeriesFwd(SeriesIdeal):
+    """Ideal curve, but all force on the driven axle below 0.1 g (section 2.6.2.1, Fig. 2.25).
+
+    Below the threshold the driven axle brakes alone (regen, and friction on
+    that axle when regen is unavailable, e.g. below the cut-off speed); above
+    it the split follows the ideal curve. On a car driven on both axles this
+    is :class:`SeriesIdeal`.
+    """
+
+    name = "series_fwd"
+    description = "series on the ideal curve, driven axle alone below 0.1 g"
+
+    def __init__(self, *args, params=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        if params is None:
+            raise ValueError("series_fwd needs [strategies.series_fwd] regen_only_below_g")
+        self.params = params
+
+    def _target_front_n(self, point, demand_n, cap_front_n, cap_rear_n):
+        ideal = super()._target_front_n(point, demand_n, cap_front_n, cap_rear_n)
+        if len(self.driven_axles) != 1:
+            return ideal
+        alone = demand_n if self.driven_axles[0] == "front" else np.zeros_like(demand_n)
+        return np.where(point.decel_g <= self.params.regen_only_below_g, alone, ideal)
+
+
+class SeriesMaxRegen(SeriesIdeal):
+    """Maximise regen between the ideal and the ECE R13H lines, within grip (section 2.6.2.2).
+
+    The front force F_1 may range from the ideal split (below it the rear
+    would lock first: stability) up to the smallest of the ECE minimum-braking-
+    rate limit (eq. 1.13), the front grip mu F_z1 and the demand; the rear's
+    grip bounds it from below. Inside that range F_1 is placed where the
+    driven axles' regen capacities recover the most, nearest the ideal split
+    when several placements recover the same (Figs. 2.26-2.27).
+    """
+
+    name = "series_max_regen"
+    description = "series maximising regen between the ideal and ECE lines, within grip"
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        if self.regulation is None:
+            raise ValueError("series_max_regen needs the problem's [regulation]")
+
+    def front_bounds_n(self, point: OperatingPoint, demand_n):
+        """(lowest, highest) admissible front force [N] at each point."""
+        v = point.speed_mps
+        ideal, _ = braking.ideal_split_n(self.model, demand_n, v)
+        d = self.model.decel_from_brake_force(demand_n, v)
+        fz1, fz2 = self.model.axle_loads_n(d, v)
+        z = d / self.model.g
+        reg = self.regulation
+        k_lim = braking.ece_front_utilisation_limit(reg, z)
+        # the minimum-rate rule binds only for adhesion within its range: below its lower end the
+        # front may use up to that lower end
+        k_allowed = np.maximum(k_lim, reg.min_rate_k_range[0] * (1.0 - 1e-9))
+        hi = np.minimum(np.minimum(k_allowed * fz1, point.mu * fz1), demand_n)
+        lo = np.maximum(ideal, demand_n - point.mu * fz2)
+        return lo, np.maximum(hi, lo), ideal
+
+    def _target_front_n(self, point, demand_n, cap_front_n, cap_rear_n):
+        lo, hi, ideal = self.front_bounds_n(point, demand_n)
+        c1 = np.maximum(cap_front_n, 0.0)
+        c2 = np.maximum(cap_rear_n, 0.0)
+        a = np.minimum(c1, demand_n - c2)
+        b = np.maximum(c1, demand_n - c2)
+        return np.clip(np.clip(ideal, a, b), lo, hi)
