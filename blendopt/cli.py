@@ -163,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     from blendopt import cli_cycles
 
     cli_cycles.add_commands(sub, _finite_float)
+    from blendopt import cli_sim
+
+    cli_sim.add_commands(sub, _finite_float)
 
     return parser
 

@@ -16,10 +16,10 @@ from typing import Any
 from blendopt.errors import ParameterError, ProblemError
 from blendopt.params import (
     Aero,
+    BasicParallelParams,
     EceR13H,
     Environment,
-    BasicParallelParams,
-        FrictionBrakes,
+    FrictionBrakes,
     LoadState,
     ParallelParams,
     Problem,

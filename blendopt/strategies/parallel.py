@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from blendopt.params import ParallelParams
 from blendopt.strategies.base import BrakeSplit, OperatingPoint, Strategy
 
 
@@ -64,8 +63,13 @@ class ReferenceParallel(Strategy):
         the driver presses to the deceleration whose map friction is the one
         needed. Zero when regen is as scheduled.
         """
-        pedal = np.interp(np.asarray(friction_n, dtype=float), self._friction_map, self._pedal_grid)
-        return np.maximum(pedal - np.asarray(decel_g, dtype=float), 0.0)
+        z = np.asarray(decel_g, dtype=float)
+        need = np.asarray(friction_n, dtype=float)
+        scheduled = np.interp(z, self._pedal_grid, self._friction_map)
+        # invert on the strictly increasing part of the map (it is flat at zero below the jump-in)
+        start = int(np.searchsorted(self._friction_map, 0.0, side="right")) - 1
+        pedal = np.interp(need, self._friction_map[start:], self._pedal_grid[start:])
+        return np.where(need > scheduled * (1 + 1e-9) + 1e-6, np.maximum(pedal - z, 0.0), 0.0)
 
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
         cap = cap_front_n if self.regen_axle == "front" else cap_rear_n

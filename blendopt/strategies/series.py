@@ -51,7 +51,8 @@ class SeriesFwd(SeriesIdeal):
         if len(self.driven_axles) != 1:
             return ideal
         alone = demand_n if self.driven_axles[0] == "front" else np.zeros_like(demand_n)
-        return np.where(point.decel_g <= self.params.regen_only_below_g, alone, ideal)
+        # a relative tolerance keeps a demand of exactly the threshold (up to round-off) on the driven axle
+        return np.where(point.decel_g <= self.params.regen_only_below_g * (1 + 1e-9), alone, ideal)
 
 
 class SeriesMaxRegen(SeriesIdeal):

@@ -1,0 +1,354 @@
+"""Drive-cycle simulator (thesis chapter 3): backward (quasi-static) and forward modes.
+
+Backward mode: the demand follows from the cycle's acceleration over each
+interval (eq. 3.1 solved for the tractive force). Forward mode: a driver (feed-
+forward of the cycle acceleration plus a PI on the speed error, which must make
+up the road load) commands the
+accelerator or the brake, the actuators' limits apply, and a point mass is
+integrated; the simulated motion is then evaluated like a backward run.
+
+Both evaluate the battery on the whole trace at once: the SoC trajectory is a
+fixed point (regen capacity and OCV depend on SoC, SoC on the current), found by
+iteration to 1e-12 in SoC. Energies are integrals of U I over each interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from blendopt import braking
+from blendopt.cycles import Cycle
+from blendopt.errors import BlendoptError
+from blendopt.limits import regen_capacity
+from blendopt.params import SimulationParams
+from blendopt.strategies import Strategy, make_strategy
+from blendopt.units import J_PER_KWH, KMH_PER_MPS
+from blendopt.vehicle import VehicleModel
+
+
+@dataclass
+class Trace:
+    """Per-interval arrays of one simulation (length N-1) and SoC at the samples (length N)."""
+
+    time_s: np.ndarray
+    speed_mps: np.ndarray
+    dt_s: np.ndarray
+    v_mid_mps: np.ndarray
+    accel_mps2: np.ndarray
+    wheel_force_n: np.ndarray
+    decel_demand_g: np.ndarray
+    friction_front_n: np.ndarray
+    friction_rear_n: np.ndarray
+    regen_front_n: np.ndarray
+    regen_rear_n: np.ndarray
+    traction_n: np.ndarray
+    motor_dc_power_w: np.ndarray
+    battery_power_w: np.ndarray
+    current_a: np.ndarray
+    voltage_v: np.ndarray
+    soc: np.ndarray
+    grip_flag: np.ndarray
+    ece_flag: np.ndarray
+    stability_flag: np.ndarray
+    pedal_compensation_g: np.ndarray
+    unmet_traction: np.ndarray
+    reference_speed_mps: np.ndarray | None = None
+
+
+@dataclass
+class SimResult:
+    strategy: str
+    cycle: str
+    mode: str
+    trace: Trace
+    kpis: dict = field(default_factory=dict)
+
+
+def default_settings(problem) -> SimulationParams:
+    if problem.simulation is None:
+        raise BlendoptError(f"{problem.source_file}: simulation: missing ([simulation] is needed to simulate)")
+    return problem.simulation
+
+
+# ---------------------------------------------------------------------------
+# Evaluation of a motion (shared by both modes)
+# ---------------------------------------------------------------------------
+
+
+def _traction_split(problem, force_n, v):
+    """Traction force per driven axle, shared in proportion to the axles' limits."""
+    pt = problem.powertrain
+    lim_f = pt.traction_force_limit_n("front", v)
+    lim_r = pt.traction_force_limit_n("rear", v)
+    total = lim_f + lim_r
+    share_f = np.where(total > 0, lim_f / np.where(total > 0, total, 1.0), 0.5)
+    return force_n * share_f, force_n * (1 - share_f), total
+
+
+def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, settings: SimulationParams,
+                    reference_speed_mps=None) -> Trace:
+    """Forces, powers, battery and flags for a given speed trace."""
+    model = strategy.model
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(speed_mps, dtype=float)
+    dt = np.diff(t)
+    vm = 0.5 * (v[1:] + v[:-1])
+    a = np.diff(v) / dt
+    gm = 0.5 * (grade_rad[1:] + grade_rad[:-1])
+    standing = (v[1:] == 0) & (v[:-1] == 0)
+    road = model.road_load_n(vm, gm)
+    force = np.where(standing, 0.0, model.mass_kg * a + road)
+    braking_mask = force < 0
+    z = np.where(braking_mask, (road - force) / model.weight_n, 0.0)
+    traction = np.where(braking_mask, 0.0, force)
+    mu = settings.road_grip
+    n = dt.size
+    pt = problem.powertrain
+
+    if pt is not None:
+        tr_f, tr_r, tr_lim = _traction_split(problem, traction, vm)
+        unmet = traction > tr_lim * (1 + 1e-9)
+        tr_f, tr_r = np.minimum(tr_f, pt.traction_force_limit_n("front", vm)), np.minimum(tr_r, pt.traction_force_limit_n("rear", vm))
+        p_trac = pt.electrical_power_w("front", tr_f, vm) + pt.electrical_power_w("rear", tr_r, vm)
+    else:
+        unmet = traction > 0
+        p_trac = np.zeros(n)
+
+    battery = problem.battery
+    soc0 = settings.initial_soc
+    soc = np.full(n + 1, soc0)
+    split = None
+    for _ in range(50):
+        split = strategy.split(z, vm, soc[:-1], mu)
+        regen_f = np.where(braking_mask, split.regen_front_n, 0.0)
+        regen_r = np.where(braking_mask, split.regen_rear_n, 0.0)
+        if pt is not None:
+            p_regen = pt.electrical_power_w("front", -regen_f, vm) + pt.electrical_power_w("rear", -regen_r, vm)
+        else:
+            p_regen = np.zeros(n)
+        p_motor = p_trac + p_regen
+        p_batt = p_motor + settings.auxiliary_power_w
+        if battery is None:
+            current = np.zeros(n)
+            volt = np.zeros(n)
+            break
+        current = battery.current_for_power_a(soc[:-1], p_batt)
+        volt = battery.terminal_voltage_v(soc[:-1], current)
+        new = np.concatenate([[soc0], soc0 - np.cumsum(current * dt) / battery.capacity_as])
+        change = float(np.max(np.abs(new - soc)))
+        soc = new
+        if change < 1e-12:
+            break
+    if battery is not None:
+        unmet = unmet | (p_batt > battery.max_discharge_power_w(soc[:-1]) * (1 + 1e-9))
+
+    ff = np.where(braking_mask, split.friction_front_n, 0.0)
+    fr = np.where(braking_mask, split.friction_rear_n, 0.0)
+    rf = np.where(braking_mask, split.regen_front_n, 0.0)
+    rr = np.where(braking_mask, split.regen_rear_n, 0.0)
+    u1, u2, zz = braking.adhesion_utilisation(model, ff + rf, fr + rr, vm)
+    stab_ece, rate_ece = braking.ece_violations(problem.regulation, u1, u2, zz)
+    active = braking_mask & (ff + fr + rf + rr > 1.0)
+    pedal = np.zeros(n)
+    if hasattr(strategy, "pedal_compensation_g"):
+        pedal = np.where(braking_mask, strategy.pedal_compensation_g(z, ff + fr), 0.0)
+    return Trace(
+        time_s=t, speed_mps=v, dt_s=dt, v_mid_mps=vm, accel_mps2=a, wheel_force_n=force, decel_demand_g=z,
+        friction_front_n=ff, friction_rear_n=fr, regen_front_n=rf, regen_rear_n=rr, traction_n=traction,
+        motor_dc_power_w=p_motor, battery_power_w=current * volt if battery is not None else p_batt,
+        current_a=current, voltage_v=volt, soc=soc,
+        grip_flag=active & np.asarray(split.grip_limited, dtype=bool),
+        ece_flag=active & (stab_ece | rate_ece),
+        stability_flag=active & (u2 > u1 + 1e-6),
+        pedal_compensation_g=pedal, unmet_traction=unmet, reference_speed_mps=reference_speed_mps,
+    )
+
+
+# ---------------------------------------------------------------------------
+# Forward mode: driver + point mass
+# ---------------------------------------------------------------------------
+
+
+def forward_motion(problem, model: VehicleModel, cycle: Cycle, settings: SimulationParams, max_passes: int = 4):
+    """Integrate the point mass under a PI driver; returns (time, speed, reference speed).
+
+    The driver commands a wheel force: feed-forward m a_ref plus a PI on the
+    speed error (which has to make up the road load). Traction is limited by the motors (a speed-indexed
+    table) and by the battery's discharge power at the SoC of the previous pass;
+    braking by grip. Passes repeat until the speed trace stops changing.
+    """
+    ref = cycle.resampled(settings.forward_step_s)
+    t = ref.time_s
+    vref = ref.speed_mps
+    grade = ref.grade()
+    dt = float(settings.forward_step_s)
+    aref = np.append(np.diff(vref) / dt, 0.0)
+    m = model.mass_kg
+    aero = model.vehicle.aero
+    cd = 0.5 * model.environment.air_density_kgpm3 * aero.drag_coefficient * aero.frontal_area_m2
+    cl = 0.5 * model.environment.air_density_kgpm3 * aero.downforce_area_m2
+    rr = model.vehicle.rolling_resistance
+    w = model.weight_n
+    cos_g, sin_g = np.cos(grade), np.sin(grade)
+    kp, ki = settings.driver_kp_per_s, settings.driver_ki_per_s2
+    mu = settings.road_grip
+    pt = problem.powertrain
+    grid = np.linspace(0.0, max(float(vref.max()) * 1.3, 1.0), 600)
+    if pt is not None:
+        lim_grid = pt.traction_force_limit_n("front", grid) + pt.traction_force_limit_n("rear", grid)
+    else:
+        lim_grid = np.zeros_like(grid)
+    batt_force = np.full(t.size, np.inf)  # battery-limited traction force per step (from the last pass)
+    v_prev = None
+    v_out = np.zeros(t.size)
+    grid_step = grid[1] - grid[0]
+    lim_list = lim_grid.tolist()
+    ng = len(lim_list) - 1
+    for _ in range(max_passes):
+        v = 0.0
+        integ = 0.0
+        v_out[0] = vref[0]
+        v = float(vref[0])
+        bf = batt_force.tolist()
+        vr, ar, cg, sg = vref.tolist(), aref.tolist(), cos_g.tolist(), sin_g.tolist()
+        for k in range(t.size - 1):
+            e = vr[k] - v
+            normal = w * cg[k] + cl * v * v
+            road = cd * v * v + (rr.f0 + rr.k_s2pm2 * v * v) * normal * (v > 0) + w * sg[k]
+            # the driver knows the cycle's acceleration, not the road load: the PI makes up drag,
+            # rolling resistance and grade
+            f_cmd = m * (ar[k] + kp * e + ki * integ)
+            x = v / grid_step
+            i = int(x) if x < ng else ng - 1
+            lim = lim_list[i] + (lim_list[i + 1] - lim_list[i]) * (x - i) if x < ng else lim_list[ng]
+            if bf[k] < lim:
+                lim = bf[k]
+            brake_lim = -mu * normal - road
+            saturated = False
+            if f_cmd > lim:
+                f_cmd, saturated = lim, True
+            elif f_cmd < brake_lim:
+                f_cmd, saturated = brake_lim, True
+            if vr[k] == 0.0 and vr[k + 1] == 0.0 and v < 0.05:
+                v_next, integ = 0.0, 0.0  # standing: brakes hold the car
+            else:
+                v_next = v + (f_cmd - road) / m * dt
+                if v_next < 0.0:
+                    v_next = 0.0
+                if not saturated:
+                    integ += e * dt
+            v = v_next
+            v_out[k + 1] = v
+        if v_prev is not None and np.max(np.abs(v_out - v_prev)) < 1e-9:
+            break
+        v_prev = v_out.copy()
+        if problem.battery is None or pt is None:
+            break
+        # battery-limited traction for the next pass, at this pass' SoC trace
+        strat = make_strategy("friction", problem)
+        tr = evaluate_motion(problem, strat, t, v_out, grade, settings)
+        p_max = problem.battery.max_discharge_power_w(tr.soc[:-1]) - settings.auxiliary_power_w
+        vm = np.maximum(tr.v_mid_mps, 0.1)
+        eta = np.where(tr.motor_dc_power_w > 1.0, np.maximum(tr.traction_n, 1.0) * vm / np.maximum(tr.motor_dc_power_w, 1.0), 0.9)
+        new_bf = np.append(np.maximum(p_max, 0.0) * np.clip(eta, 0.5, 1.0) / vm, np.inf)
+        if np.all(new_bf >= lim_grid.max()) and np.all(np.isinf(batt_force) | (batt_force >= lim_grid.max())):
+            break
+        batt_force = new_bf
+    return t, v_out.copy(), vref
+
+
+# ---------------------------------------------------------------------------
+# KPIs
+# ---------------------------------------------------------------------------
+
+
+def _events(mask: np.ndarray, dt: np.ndarray) -> tuple[int, float]:
+    m = mask.astype(int)
+    starts = int(np.sum(np.diff(np.concatenate([[0], m])) == 1))
+    return starts, float(np.sum(dt[mask]))
+
+
+def kpis(trace: Trace, cycle_name: str) -> dict:
+    """Thesis KPIs (eqs. 4.1-4.2, Table 4.1) and the simulator's own checks."""
+    dt, vm = trace.dt_s, trace.v_mid_mps
+    e = lambda p: float(np.sum(p * dt)) / J_PER_KWH  # noqa: E731
+    braking = e(np.maximum(-trace.wheel_force_n, 0.0) * vm)
+    traction = e(trace.traction_n * vm)
+    regen_tyre = e((trace.regen_front_n + trace.regen_rear_n) * vm)
+    regen_batt = e(np.maximum(-trace.battery_power_w, 0.0))
+    batt_out = e(np.maximum(trace.battery_power_w, 0.0))
+    distance_km = float(np.sum(vm * dt)) / 1000.0
+    xi = 100.0 * regen_batt / batt_out if batt_out > 0 else 0.0
+    counts = {}
+    durations = {}
+    for key, mask in (("grip", trace.grip_flag), ("ece", trace.ece_flag), ("stability", trace.stability_flag)):
+        counts[key], durations[key] = _events(mask, dt)
+    err = 0.0
+    if trace.reference_speed_mps is not None:
+        err = float(np.max(np.abs(trace.reference_speed_mps - trace.speed_mps))) * KMH_PER_MPS
+    braking_mask = trace.wheel_force_n < 0
+    return {
+        "cycle": cycle_name,
+        "distance_km": distance_km,
+        "traction_energy_kwh": traction,
+        "braking_energy_kwh": braking,
+        "braking_share_pct": 100.0 * braking / traction if traction > 0 else 0.0,
+        "regen_tyre_energy_kwh": regen_tyre,
+        "regen_energy_kwh": regen_batt,
+        "battery_out_kwh": batt_out,
+        "braking_efficiency_pct": 100.0 * regen_batt / braking if braking > 0 else 0.0,
+        "regen_share_pct": 100.0 * regen_tyre / braking if braking > 0 else 0.0,
+        "regen_path_efficiency_pct": 100.0 * regen_batt / regen_tyre if regen_tyre > 0 else 0.0,
+        "xi_reg_pct": xi,
+        "range_extension_km": distance_km * xi / 100.0,
+        "soc_start": float(trace.soc[0]),
+        "soc_end": float(trace.soc[-1]),
+        "axle_energy_kwh": {
+            "friction_front": e(trace.friction_front_n * vm),
+            "friction_rear": e(trace.friction_rear_n * vm),
+            "regen_front": e(trace.regen_front_n * vm),
+            "regen_rear": e(trace.regen_rear_n * vm),
+        },
+        "violations": counts,
+        "violation_duration_s": durations,
+        "max_speed_error_kmh": err,
+        "pedal_compensation_max_g": float(trace.pedal_compensation_g.max()) if trace.pedal_compensation_g.size else 0.0,
+        "pedal_compensation_mean_g": float(trace.pedal_compensation_g[braking_mask].mean()) if braking_mask.any() else 0.0,
+        "unmet_traction_s": float(np.sum(dt[trace.unmet_traction])),
+    }
+
+
+# ---------------------------------------------------------------------------
+# Entry point
+# ---------------------------------------------------------------------------
+
+
+def simulate(problem, strategy: str | Strategy, cycle: Cycle, mode: str = "backward",
+             settings: SimulationParams | None = None) -> SimResult:
+    """Run one strategy on one cycle.
+
+    Parameters
+    ----------
+    problem : Problem
+    strategy : str or Strategy
+        Name (see :data:`blendopt.strategies.STRATEGIES`) or a built strategy.
+    cycle : Cycle
+    mode : {'backward', 'forward'}
+    settings : SimulationParams, optional
+        Defaults to the problem's ``[simulation]``.
+    """
+    settings = settings or default_settings(problem)
+    if isinstance(strategy, str):
+        strategy = make_strategy(strategy, problem, regen_capacity(problem))
+    model = strategy.model
+    if mode == "backward":
+        trace = evaluate_motion(problem, strategy, cycle.time_s, cycle.speed_mps, cycle.grade(), settings)
+    elif mode == "forward":
+        t, v, vref = forward_motion(problem, model, cycle, settings)
+        grade = cycle.resampled(settings.forward_step_s).grade()
+        trace = evaluate_motion(problem, strategy, t, v, grade, settings, reference_speed_mps=vref)
+    else:
+        raise BlendoptError(f"--mode: expected backward or forward, got {mode!r}")
+    return SimResult(strategy=strategy.name, cycle=cycle.name, mode=mode, trace=trace, kpis=kpis(trace, cycle.name))
