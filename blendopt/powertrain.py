@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.interpolate import RegularGridInterpolator
+from scipy.interpolate import RectBivariateSpline
 
 from blendopt.errors import ParameterError, ProblemError
 from blendopt.units import radps_to_rpm, rpm_to_radps
@@ -34,14 +34,15 @@ class EfficiencyMap:
     torque_nm: np.ndarray
     eta: np.ndarray
     note: str = ""
-    _interp: RegularGridInterpolator | None = field(default=None, repr=False, compare=False)
+    _interp: RectBivariateSpline | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.eta.shape != (self.speed_rpm.size, self.torque_nm.size):
             raise ParameterError("efficiency_map", "a speed x torque grid", self.eta.shape)
         if not np.all((self.eta > 0) & (self.eta <= 1)):
             raise ParameterError("efficiency_map", "efficiencies in (0, 1]", float(self.eta.min()))
-        interp = RegularGridInterpolator((self.speed_rpm, self.torque_nm), self.eta, method="linear")
+        # degree-1 tensor spline = bilinear interpolation, evaluated point-wise by FITPACK
+        interp = RectBivariateSpline(self.speed_rpm, self.torque_nm, self.eta, kx=1, ky=1, s=0)
         object.__setattr__(self, "_interp", interp)
 
     @classmethod
@@ -73,7 +74,7 @@ class EfficiencyMap:
         t = np.clip(np.asarray(torque_nm, dtype=float), self.torque_nm[0], self.torque_nm[-1])
         n = np.clip(np.abs(np.asarray(speed_rpm, dtype=float)), self.speed_rpm[0], self.speed_rpm[-1])
         t, n = np.broadcast_arrays(t, n)
-        return self._interp(np.stack([n.ravel(), t.ravel()], axis=-1)).reshape(t.shape)
+        return self._interp.ev(n.ravel(), t.ravel()).reshape(t.shape)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

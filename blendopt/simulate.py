@@ -119,15 +119,18 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     battery = problem.battery
     soc0 = settings.initial_soc
     soc = np.full(n + 1, soc0)
-    split = None
+    # the strategy and the regen powers are evaluated on the braking intervals only
+    idx = np.nonzero(braking_mask)[0]
+    zb, vb = z[idx], vm[idx]
+    ff, fr, rf, rr = (np.zeros(n) for _ in range(4))
+    grip = np.zeros(n, dtype=bool)
+    p_regen = np.zeros(n)
     for _ in range(50):
-        split = strategy.split(z, vm, soc[:-1], mu)
-        regen_f = np.where(braking_mask, split.regen_front_n, 0.0)
-        regen_r = np.where(braking_mask, split.regen_rear_n, 0.0)
+        split = strategy.split(zb, vb, soc[idx], mu)
+        ff[idx], fr[idx], rf[idx], rr[idx] = split.friction_front_n, split.friction_rear_n, split.regen_front_n, split.regen_rear_n
+        grip[idx] = np.asarray(split.grip_limited, dtype=bool)
         if pt is not None:
-            p_regen = pt.electrical_power_w("front", -regen_f, vm) + pt.electrical_power_w("rear", -regen_r, vm)
-        else:
-            p_regen = np.zeros(n)
+            p_regen[idx] = pt.electrical_power_w("front", -rf[idx], vb) + pt.electrical_power_w("rear", -rr[idx], vb)
         p_motor = p_trac + p_regen
         p_batt = p_motor + settings.auxiliary_power_w
         if battery is None:
@@ -144,10 +147,6 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     if battery is not None:
         unmet = unmet | (p_batt > battery.max_discharge_power_w(soc[:-1]) * (1 + 1e-9))
 
-    ff = np.where(braking_mask, split.friction_front_n, 0.0)
-    fr = np.where(braking_mask, split.friction_rear_n, 0.0)
-    rf = np.where(braking_mask, split.regen_front_n, 0.0)
-    rr = np.where(braking_mask, split.regen_rear_n, 0.0)
     u1, u2, zz = braking.adhesion_utilisation(model, ff + rf, fr + rr, vm)
     stab_ece, rate_ece = braking.ece_violations(problem.regulation, u1, u2, zz)
     active = braking_mask & (ff + fr + rf + rr > 1.0)
@@ -159,7 +158,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         friction_front_n=ff, friction_rear_n=fr, regen_front_n=rf, regen_rear_n=rr, traction_n=traction,
         motor_dc_power_w=p_motor, battery_power_w=current * volt if battery is not None else p_batt,
         current_a=current, voltage_v=volt, soc=soc,
-        grip_flag=active & np.asarray(split.grip_limited, dtype=bool),
+        grip_flag=active & grip,
         ece_flag=active & (stab_ece | rate_ece),
         stability_flag=active & (u2 > u1 + 1e-6),
         pedal_compensation_g=pedal, unmet_traction=unmet, reference_speed_mps=reference_speed_mps,
