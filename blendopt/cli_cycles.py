@@ -80,3 +80,64 @@ def add_commands(sub, finite_float) -> None:
     q.add_argument("--json", action="store_true")
     q.add_argument("--plot", metavar="DIR", help="write the figures into DIR")
     q.set_defaults(func=cmd_cycle_stats)
+    add_powertrain_command(sub)
+
+
+def powertrain_report(problem) -> dict:
+    """Motors per drive unit and the battery pack, in edge units."""
+    out: dict = {"drive_units": [], "battery": None}
+    pt = problem.powertrain
+    if pt is not None:
+        for u in pt.units:
+            m = u.motor
+            out["drive_units"].append({
+                "axle": u.axle, "motor": m.name, "count": u.count, "gear_ratio": u.gear_ratio,
+                "transmission_efficiency": u.transmission_efficiency, "peak_torque_nm": m.peak_torque_nm,
+                "peak_power_kw": m.peak_power_w / 1e3, "base_speed_rpm": m.base_speed_rpm, "max_speed_rpm": m.max_speed_rpm,
+                "regen_cutoff_kmh": float(m.regen_cutoff_rpm * 2 * 3.141592653589793 / 60 / u.gear_ratio * pt.wheel_radius_m * 3.6),
+                "max_regen_force_n": float(u.regen_force_limit_n(10.0, pt.wheel_radius_m)),
+                "efficiency_map": m.efficiency.note,
+            })
+    b = problem.battery
+    if b is not None:
+        out["battery"] = {
+            "configuration": f"{b.cells_series}s{b.cells_parallel}p", "nominal_energy_kwh": b.nominal_energy_kwh,
+            "capacity_ah": b.capacity_ah, "resistance_mohm": b.resistance_ohm * 1e3,
+            "ocv_v_at_50pct": float(b.ocv_v(0.5)), "max_charge_power_kw_at_50pct": float(b.max_charge_power_w(0.5) / 1e3),
+            "max_discharge_power_kw_at_50pct": float(b.max_discharge_power_w(0.5) / 1e3),
+            "soc_window_pct": [b.discharge_min_soc * 100, b.regen_full_below_soc * 100, b.regen_max_soc * 100],
+        }
+    return out
+
+
+def cmd_powertrain(args) -> int:
+    problem = load_problem(args.problem)
+    report = powertrain_report(problem)
+    if args.plot:
+        from blendopt.plots_powertrain import powertrain_figures
+
+        powertrain_figures(problem, args.plot)
+    if args.json:
+        print(json.dumps(report, indent=2, sort_keys=True))
+        return 0
+    for u in report["drive_units"]:
+        print(f"{u['axle']} axle: {u['count']} x {u['motor']} ({u['peak_torque_nm']:g} N m, {u['peak_power_kw']:g} kW, "
+              f"base {u['base_speed_rpm']:.0f} rpm, max {u['max_speed_rpm']:g} rpm), ratio {u['gear_ratio']:g}, "
+              f"regen off below {u['regen_cutoff_kmh']:.1f} km/h, {u['max_regen_force_n']:.0f} N regen at 36 km/h")
+        print(f"  efficiency map: {u['efficiency_map']}")
+    b = report["battery"]
+    if b:
+        print(f"battery: {b['configuration']}, {b['nominal_energy_kwh']:.2f} kWh, {b['capacity_ah']:g} Ah, "
+              f"{b['resistance_mohm']:.1f} mOhm; at 50 % SoC: OCV {b['ocv_v_at_50pct']:.1f} V, charge <= "
+              f"{b['max_charge_power_kw_at_50pct']:.1f} kW, discharge <= {b['max_discharge_power_kw_at_50pct']:.1f} kW")
+    if not report["drive_units"] and not b:
+        print(f"{problem.name}: no powertrain and no battery defined")
+    return 0
+
+
+def add_powertrain_command(sub) -> None:
+    p = sub.add_parser("powertrain", help="motors (envelope, efficiency map) and battery (OCV, power limits)")
+    p.add_argument("problem")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", metavar="DIR")
+    p.set_defaults(func=cmd_powertrain)

@@ -67,3 +67,13 @@ def test_cycle_cli(tmp_path, capsys):
     err = capsys.readouterr().err
     assert str(bad) in err and "time_s" in err and len(err.strip().splitlines()) == 1
     assert main(["cycle", "list"]) == 0
+
+
+def test_powertrain_cli(tmp_path, capsys):
+    assert main(["powertrain", str(URBAN), "--json", "--plot", str(tmp_path)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    unit = data["drive_units"][0]
+    assert unit["axle"] == "front" and unit["peak_power_kw"] == 80.0
+    assert unit["regen_cutoff_kmh"] == pytest.approx(800 / 7 * 2 * np.pi / 60 * 0.306 * 3.6)
+    assert data["battery"]["configuration"] == "96s2p"
+    assert {p.name for p in tmp_path.glob("*.png")} == {"motor_em80_front.png", "battery.png"}
