@@ -199,20 +199,20 @@ class Powertrain:
     def driven_axles(self) -> tuple[str, ...]:
         return tuple(a for a in ("front", "rear") if self.axle_units(a))
 
-    def regen_force_limit_n(self, axle: str, speed_mps):
-        """Motor-limited regen tyre force on an axle [N] (0 if the axle has no motor)."""
+    def _axle_sum(self, axle: str, speed_mps, limit: str):
         v = np.asarray(speed_mps, dtype=float)
         total = np.zeros_like(v)
         for unit in self.axle_units(axle):
-            total = total + unit.regen_force_limit_n(v, self.wheel_radius_m)
+            total = total + getattr(unit, limit)(v, self.wheel_radius_m)
         return total
 
+    def regen_force_limit_n(self, axle: str, speed_mps):
+        """Motor-limited regen tyre force on an axle [N] (0 if the axle has no motor)."""
+        return self._axle_sum(axle, speed_mps, "regen_force_limit_n")
+
     def traction_force_limit_n(self, axle: str, speed_mps):
-        v = np.asarray(speed_mps, dtype=float)
-        total = np.zeros_like(v)
-        for unit in self.axle_units(axle):
-            total = total + unit.traction_force_limit_n(v, self.wheel_radius_m)
-        return total
+        """Motor-limited traction tyre force on an axle [N]."""
+        return self._axle_sum(axle, speed_mps, "traction_force_limit_n")
 
     def electrical_power_w(self, axle: str, tyre_force_n, speed_mps):
         """DC power [W] of an axle's units for a signed tyre force shared by their limits."""

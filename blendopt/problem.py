@@ -127,6 +127,12 @@ class Table:
                 valid = ", ".join(sorted(self.known)) or "(none)"
                 raise self.error(name, f"unknown key{hint} (valid keys here: {valid})")
 
+    def numbers_into(self, cls: type, *names: str, **values: Any) -> Any:
+        """Read ``names`` as numbers, build ``cls`` with them (and ``values``), reject other keys."""
+        obj = self.build(cls, **{name: self.number(name) for name in names}, **values)
+        self.finish()
+        return obj
+
     def build(self, cls: type, **values: Any) -> Any:
         """Construct a dataclass, turning its validation errors into file/key errors."""
         try:
@@ -140,32 +146,15 @@ class Table:
 # ---------------------------------------------------------------------------
 
 
-def _load_state(t: Table) -> LoadState:
-    state = t.build(
-        LoadState,
-        mass_kg=t.number("mass_kg"),
-        cg_to_front_axle_m=t.number("cg_to_front_axle_m"),
-        cg_height_m=t.number("cg_height_m"),
-    )
-    t.finish()
-    return state
-
-
 def _vehicle(t: Table) -> Vehicle:
-    states = {name: _load_state(sub) for name, sub in t.tables("load_states").items()}
-    at = t.table("aero")
-    aero = at.build(
-        Aero,
-        drag_coefficient=at.number("drag_coefficient"),
-        frontal_area_m2=at.number("frontal_area_m2"),
-        downforce_area_m2=at.number("downforce_area_m2"),
-        downforce_front_share=at.number("downforce_front_share"),
-        drag_height_m=at.number("drag_height_m"),
+    states = {
+        name: sub.numbers_into(LoadState, "mass_kg", "cg_to_front_axle_m", "cg_height_m")
+        for name, sub in t.tables("load_states").items()
+    }
+    aero = t.table("aero").numbers_into(
+        Aero, "drag_coefficient", "frontal_area_m2", "downforce_area_m2", "downforce_front_share", "drag_height_m"
     )
-    at.finish()
-    rt = t.table("rolling_resistance")
-    rr = rt.build(RollingResistance, f0=rt.number("f0"), k_s2pm2=rt.number("k_s2pm2"))
-    rt.finish()
+    rr = t.table("rolling_resistance").numbers_into(RollingResistance, "f0", "k_s2pm2")
     vehicle = t.build(
         Vehicle,
         wheelbase_m=t.number("wheelbase_m"),
@@ -234,34 +223,17 @@ def _regulation(t: Table) -> EceR13H:
 
 
 def _parallel(t: Table) -> ParallelParams:
-    p = t.build(
-        ParallelParams,
-        regen_only_below_g=t.number("regen_only_below_g"),
-        friction_gain=t.number("friction_gain"),
-        fade_cap_n=t.number("fade_cap_n"),
-        regen_hold_until_g=t.number("regen_hold_until_g"),
-        regen_zero_at_g=t.number("regen_zero_at_g"),
+    return t.numbers_into(
+        ParallelParams, "regen_only_below_g", "friction_gain", "fade_cap_n", "regen_hold_until_g", "regen_zero_at_g"
     )
-    t.finish()
-    return p
 
 
 def _parallel_basic(t: Table) -> BasicParallelParams:
-    p = t.build(
-        BasicParallelParams,
-        regen_share=t.number("regen_share"),
-        fade_cap_n=t.number("fade_cap_n"),
-        regen_hold_until_g=t.number("regen_hold_until_g"),
-        regen_zero_at_g=t.number("regen_zero_at_g"),
-    )
-    t.finish()
-    return p
+    return t.numbers_into(BasicParallelParams, "regen_share", "fade_cap_n", "regen_hold_until_g", "regen_zero_at_g")
 
 
 def _series_fwd(t: Table) -> SeriesFwdParams:
-    p = t.build(SeriesFwdParams, regen_only_below_g=t.number("regen_only_below_g"))
-    t.finish()
-    return p
+    return t.numbers_into(SeriesFwdParams, "regen_only_below_g")
 
 
 _STRATEGY_READERS = {"parallel": _parallel, "parallel_basic": _parallel_basic, "series_fwd": _series_fwd}
@@ -327,11 +299,7 @@ def problem_from_dict(data: dict[str, Any], file: str = "<problem>") -> Problem:
     description = meta.string("description", "")
     cycles = meta.strings("cycles", [])
     meta.finish()
-    et = root.table("environment")
-    env = et.build(
-        Environment, gravity_mps2=et.number("gravity_mps2"), air_density_kgpm3=et.number("air_density_kgpm3")
-    )
-    et.finish()
+    env = root.table("environment").numbers_into(Environment, "gravity_mps2", "air_density_kgpm3")
     vehicle = _vehicle(root.table("vehicle"))
     brakes = _brakes(root.table("brakes"), vehicle)
     regulation = _regulation(root.table("regulation"))
