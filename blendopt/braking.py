@@ -226,7 +226,7 @@ def ece_check_split(model: VehicleModel, reg: EceR13H, front_n, rear_n, speed_mp
             False,
             "stability",
             float(z[i]),
-            f"rear adhesion utilisation {f2[i]:.3f} above front {f1[i]:.3f} at z = {z[i]:.3f} "
+            f"rear adhesion utilisation {f2[i]:.4f} above front {f1[i]:.4f} at z = {z[i]:.3f} "
             f"(required f_rear <= f_front for {lo:g} <= z <= {hi:g})",
         )
     need = reg.min_rate_intercept + reg.min_rate_slope * (max(f1[i], f2[i]) - reg.min_rate_k_offset)

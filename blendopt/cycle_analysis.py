@@ -58,9 +58,16 @@ def braking_events(wp: WheelPower, cycle: Cycle) -> list[tuple[int, int]]:
 
 
 def cycle_stats(model: VehicleModel, cycle: Cycle) -> dict:
-    """Table 2.1: distance, speeds, decelerations, traction and braking energy, braking share."""
+    """Table 2.1: distance, speeds, decelerations, traction and braking energy, braking share.
+
+    ``mean_decel_g`` averages the deceleration over the intervals in which the
+    brakes act; ``mean_decel_all_g`` over every decelerating interval (coasting
+    on road loads included).
+    """
     wp = wheel_power(model, cycle)
-    decel = -wp.accel_mps2[wp.accel_mps2 < 0] / model.g
+    decel_all = -wp.accel_mps2[wp.accel_mps2 < 0] / model.g
+    # deceleration while the brakes act (road loads alone do not cover it)
+    decel = -wp.accel_mps2[wp.power_w < 0] / model.g
     e_tr = float(np.sum(wp.traction_power_w * wp.dt_s)) / J_PER_KWH
     e_br = float(np.sum(wp.braking_power_w * wp.dt_s)) / J_PER_KWH
     v = cycle.speed_mps
@@ -72,8 +79,9 @@ def cycle_stats(model: VehicleModel, cycle: Cycle) -> dict:
         "max_speed_kmh": float(v.max() * KMH_PER_MPS),
         "mean_speed_kmh": float(cycle.distance_m / cycle.duration_s * KMH_PER_MPS),
         "mean_moving_speed_kmh": float(np.trapezoid(v, cycle.time_s) / np.sum(np.diff(cycle.time_s)[moving[1:] | moving[:-1]]) * KMH_PER_MPS),
-        "max_decel_g": float(decel.max()) if decel.size else 0.0,
+        "max_decel_g": float(decel_all.max()) if decel_all.size else 0.0,
         "mean_decel_g": float(decel.mean()) if decel.size else 0.0,
+        "mean_decel_all_g": float(decel_all.mean()) if decel_all.size else 0.0,
         "traction_energy_kwh": e_tr,
         "braking_energy_kwh": e_br,
         "braking_share_pct": 100.0 * e_br / e_tr if e_tr > 0 else 0.0,

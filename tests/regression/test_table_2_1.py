@@ -18,6 +18,7 @@ def test_table_2_1(urban, row):
     # printed to whole km/h, to 0.01 g and to whole km: compare at the printed precision
     assert round(stats["max_speed_kmh"]) == row["max_speed_kmh"]
     assert round(stats["max_decel_g"], 2) == row["max_decel_g"]
+    assert round(stats["mean_decel_g"], 2) == row["mean_decel_g"]  # mean while the brakes act
     assert round(stats["distance_km"]) == row["distance_km"]
     assert stats["mean_speed_kmh"] == pytest.approx(row["mean_speed_kmh"], abs=0.05)
     # energies depend on the rolling resistance the thesis does not print: within 5 %
