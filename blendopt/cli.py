@@ -65,7 +65,7 @@ def braking_report(problem) -> dict:
             "ece_compliant": verdict.compliant,
             "ece_first_violation": None
             if verdict.compliant
-            else {"rule": verdict.rule, "decel_g": round(verdict.decel_g, 4), "detail": verdict.detail},
+            else {"rule": verdict.rule, "decel_g": round(float(verdict.decel_g or 0.0), 4), "detail": verdict.detail},
         }
     return report
 

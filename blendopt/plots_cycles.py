@@ -109,7 +109,7 @@ def cycle_figures(cycle, analysis: dict, outdir: str | Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(7, 4.5))
     speeds = analysis["start_speeds_kmh"]
     if speeds.size:
-        ax.hist(speeds, bins=np.arange(0, speeds.max() + 10, 10), color="tab:cyan", edgecolor="k")
+        ax.hist(speeds, bins=np.arange(0, speeds.max() + 10, 10).tolist(), color="tab:cyan", edgecolor="k")
     ax.set_xlabel("speed at the start of braking [km/h]")
     ax.set_ylabel("number of braking events")
     ax.set_title(f"{name}: speed at braking start, {speeds.size} events (Fig. 5.9)")

@@ -45,3 +45,17 @@ def test_series_max_regen_recovers_at_least_every_series_heuristic(urban, z, v, 
         if not bool(o.grip_limited):
             # series_fwd's all-front split below 0.1 g lies inside max_regen's admissible region
             assert float(best.regen_n) >= float(o.regen_n) - 1e-6
+
+
+@settings(max_examples=200, deadline=None)
+@given(p=point)
+def test_series_max_regen_stays_inside_ece_and_stability(urban, p):
+    from blendopt import braking
+
+    z, v, soc, extra_mu = p
+    s = make_strategy("series_max_regen", urban, regen_capacity(urban))
+    out = s.split(z, v, soc, z + extra_mu + 1e-3)
+    u1, u2, zz = braking.adhesion_utilisation(s.model, out.front_n, out.rear_n, v)
+    stab, rate = braking.ece_violations(urban.regulation, u1, u2, zz)
+    assert not bool(stab) and not bool(rate)
+    assert float(u2) <= float(u1) + 1e-6

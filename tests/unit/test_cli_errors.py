@@ -90,3 +90,16 @@ def test_split_json(capsys):
     assert code == 0
     assert set(data) == {"friction_front_n", "friction_rear_n", "regen_front_n", "regen_rear_n"}
     assert sum(data.values()) == pytest.approx(5886, rel=1e-3)
+
+
+def test_problem_without_powertrain_brakes_on_friction(tmp_path, urban_dict, capsys):
+    for key in ("motors", "powertrain", "battery", "simulation"):
+        urban_dict.pop(key)
+    path = str(write_toml(tmp_path / "bare.toml", urban_dict))
+    assert main(["braking", path, "--json"]) == 0
+    capsys.readouterr()
+    assert main(["split", path, "--strategy", "series_max_regen", "--decel-g", "0.2", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["regen_front_n"] == 0.0 and data["regen_rear_n"] == 0.0
+    assert main(["simulate", path, "--cycle", "nedc"]) == 2
+    assert "simulation: missing" in capsys.readouterr().err
