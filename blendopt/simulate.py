@@ -9,7 +9,7 @@ integrated; the simulated motion is then evaluated like a backward run.
 
 Both evaluate the battery on the whole trace at once: the SoC trajectory is a
 fixed point (regen capacity and OCV depend on SoC, SoC on the current), found by
-iteration to 1e-12 in SoC. Energies are integrals of U I over each interval.
+iteration to 1e-10 in SoC. Energies are integrals of U I over each interval.
 """
 
 from __future__ import annotations
@@ -142,7 +142,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         new = np.concatenate([[soc0], soc0 - np.cumsum(current * dt) / battery.capacity_as])
         change = float(np.max(np.abs(new - soc)))
         soc = new
-        if change < 1e-12:
+        if change < 1e-10:  # SoC to 1e-10: energies to better than 1e-8 relative
             break
     if battery is not None:
         unmet = unmet | (p_batt > battery.max_discharge_power_w(soc[:-1]) * (1 + 1e-9))
@@ -185,10 +185,8 @@ def forward_motion(problem, model: VehicleModel, cycle: Cycle, settings: Simulat
     dt = float(settings.forward_step_s)
     aref = np.append(np.diff(vref) / dt, 0.0)
     m = model.mass_kg
-    aero = model.vehicle.aero
-    cd = 0.5 * model.environment.air_density_kgpm3 * aero.drag_coefficient * aero.frontal_area_m2
-    cl = 0.5 * model.environment.air_density_kgpm3 * aero.downforce_area_m2
-    rr = model.vehicle.rolling_resistance
+    road_load = model.road_load_terms()
+    cz = 0.5 * model.environment.air_density_kgpm3 * model.vehicle.aero.downforce_area_m2
     w = model.weight_n
     cos_g, sin_g = np.cos(grade), np.sin(grade)
     kp, ki = settings.driver_kp_per_s, settings.driver_ki_per_s2
@@ -214,8 +212,8 @@ def forward_motion(problem, model: VehicleModel, cycle: Cycle, settings: Simulat
         vr, ar, cg, sg = vref.tolist(), aref.tolist(), cos_g.tolist(), sin_g.tolist()
         for k in range(t.size - 1):
             e = vr[k] - v
-            normal = w * cg[k] + cl * v * v
-            road = cd * v * v + (rr.f0 + rr.k_s2pm2 * v * v) * normal * (v > 0) + w * sg[k]
+            road = road_load(v, cg[k], sg[k], 1.0 if v > 0.0 else 0.0)
+            normal = w * cg[k] + cz * v * v
             # the driver knows the cycle's acceleration, not the road load: the PI makes up drag,
             # rolling resistance and grade
             f_cmd = m * (ar[k] + kp * e + ki * integ)

@@ -82,21 +82,36 @@ class VehicleModel:
         return total * aero.downforce_front_share, total * (1.0 - aero.downforce_front_share)
 
     # -- road loads -------------------------------------------------------
+    def road_load_terms(self):
+        """A function ``(v, cos_grade, sin_grade, moving) -> road load [N]`` for floats or arrays.
+
+        Drag 1/2 rho C_x S V^2 + rolling (f0 + K V^2)(W cos a + C_z q) + W sin a
+        (eqs. 1.4, 3.1-3.3); ``moving`` (1 or 0) switches rolling resistance off
+        at standstill. The one road-load formula of the package: the array
+        methods below and the forward simulator's scalar loop both call it.
+        """
+        rho = self.environment.air_density_kgpm3
+        aero = self.vehicle.aero
+        cd = 0.5 * rho * aero.drag_coefficient * aero.frontal_area_m2
+        cz = 0.5 * rho * aero.downforce_area_m2
+        f0, k = self.vehicle.rolling_resistance.f0, self.vehicle.rolling_resistance.k_s2pm2
+        w = self.weight_n
+
+        def road_load(v, cos_g, sin_g, moving):
+            v2 = v * v
+            return cd * v2 + (f0 + k * v2) * (w * cos_g + cz * v2) * moving + w * sin_g
+
+        return road_load
+
     def rolling_resistance_n(self, speed_mps, grade_rad=0.0):
         """Rolling resistance f (sum F_z) [N], f = f0 + K V^2 (eqs. 3.2-3.3); zero at standstill."""
         v = np.asarray(speed_mps, dtype=float)
-        rr = self.vehicle.rolling_resistance
-        f1, f2 = self.downforce_n(v)
-        normal = self.weight_n * np.cos(grade_rad) + f1 + f2
-        return np.where(v > 0.0, (rr.f0 + rr.k_s2pm2 * v * v) * normal, 0.0)
+        return self.road_load_n(v, grade_rad) - self.drag_n(v) - self.weight_n * np.sin(grade_rad)
 
     def road_load_n(self, speed_mps, grade_rad=0.0):
         """Resistance to motion: drag + rolling + grade [N] (eq. 3.1); positive decelerates."""
-        return (
-            self.drag_n(speed_mps)
-            + self.rolling_resistance_n(speed_mps, grade_rad)
-            + self.weight_n * np.sin(grade_rad)
-        )
+        v = np.asarray(speed_mps, dtype=float)
+        return self.road_load_terms()(v, np.cos(grade_rad), np.sin(grade_rad), (v > 0.0).astype(float))
 
     # -- axle loads -------------------------------------------------------
     def axle_loads_n(self, decel_mps2, speed_mps=0.0, grade_rad=0.0):
