@@ -10,8 +10,6 @@ import json
 import math
 import sys
 
-import numpy as np
-
 from blendopt import __version__, braking
 from blendopt.errors import BlendoptError
 from blendopt.problem import load_problem
@@ -188,5 +186,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    np.seterr(all="ignore")
     sys.exit(main())

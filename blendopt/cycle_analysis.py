@@ -71,14 +71,14 @@ def cycle_stats(model: VehicleModel, cycle: Cycle) -> dict:
     e_tr = float(np.sum(wp.traction_power_w * wp.dt_s)) / J_PER_KWH
     e_br = float(np.sum(wp.braking_power_w * wp.dt_s)) / J_PER_KWH
     v = cycle.speed_mps
-    moving = v > 0
+    moving_s = float(np.sum(np.diff(cycle.time_s)[(v[1:] > 0) | (v[:-1] > 0)]))
     return {
         "cycle": cycle.name,
         "duration_s": cycle.duration_s,
         "distance_km": cycle.distance_m / 1000.0,
         "max_speed_kmh": float(v.max() * KMH_PER_MPS),
         "mean_speed_kmh": float(cycle.distance_m / cycle.duration_s * KMH_PER_MPS),
-        "mean_moving_speed_kmh": float(np.trapezoid(v, cycle.time_s) / np.sum(np.diff(cycle.time_s)[moving[1:] | moving[:-1]]) * KMH_PER_MPS),
+        "mean_moving_speed_kmh": cycle.distance_m / moving_s * KMH_PER_MPS if moving_s > 0 else 0.0,
         "max_decel_g": float(decel_all.max()) if decel_all.size else 0.0,
         "mean_decel_g": float(decel.mean()) if decel.size else 0.0,
         "mean_decel_all_g": float(decel_all.mean()) if decel_all.size else 0.0,

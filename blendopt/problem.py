@@ -203,8 +203,6 @@ def _brakes(t: Table, vehicle: Vehicle) -> FrictionBrakes:
         max_line_pressure_pa=t.number("max_line_pressure_pa"),
         distribution_note=note,
     )
-    if not brakes.distribution_note:
-        raise t.error("distribution", "expected front_share or ideal_crossing_decel_g")
     t.finish()
     return brakes
 

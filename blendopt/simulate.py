@@ -25,7 +25,6 @@ from blendopt.limits import regen_capacity
 from blendopt.params import SimulationParams
 from blendopt.strategies import Strategy, make_strategy
 from blendopt.units import J_PER_KWH, KMH_PER_MPS
-from blendopt.vehicle import VehicleModel
 
 
 @dataclass
@@ -170,7 +169,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
 # ---------------------------------------------------------------------------
 
 
-def forward_motion(problem, model: VehicleModel, cycle: Cycle, settings: SimulationParams, max_passes: int = 4):
+def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: SimulationParams, max_passes: int = 4):
     """Integrate the point mass under a PI driver; returns (time, speed, reference speed).
 
     The driver commands a wheel force: feed-forward m a_ref plus a PI on the
@@ -178,6 +177,7 @@ def forward_motion(problem, model: VehicleModel, cycle: Cycle, settings: Simulat
     table) and by the battery's discharge power at the SoC of the previous pass;
     braking by grip. Passes repeat until the speed trace stops changing.
     """
+    model = strategy.model
     ref = cycle.resampled(settings.forward_step_s)
     t = ref.time_s
     vref = ref.speed_mps
@@ -243,15 +243,16 @@ def forward_motion(problem, model: VehicleModel, cycle: Cycle, settings: Simulat
         v_prev = v_out.copy()
         if problem.battery is None or pt is None:
             break
-        # battery-limited traction for the next pass, at this pass' SoC trace
-        strat = make_strategy("friction", problem)
-        tr = evaluate_motion(problem, strat, t, v_out, grade, settings)
+        # battery-limited traction for the next pass, at this pass' SoC trace (with this strategy's regen)
+        tr = evaluate_motion(problem, strategy, t, v_out, grade, settings)
         p_max = problem.battery.max_discharge_power_w(tr.soc[:-1]) - settings.auxiliary_power_w
         vm = np.maximum(tr.v_mid_mps, 0.1)
-        eta = np.where(tr.motor_dc_power_w > 1.0, np.maximum(tr.traction_n, 1.0) * vm / np.maximum(tr.motor_dc_power_w, 1.0), 0.9)
+        # wheel-to-battery efficiency of traction in this pass (0.9 where the car did not pull)
+        pulling = (tr.motor_dc_power_w > 1.0) & (tr.traction_n > 0)
+        eta = np.where(pulling, tr.traction_n * vm / np.where(pulling, tr.motor_dc_power_w, 1.0), 0.9)
         new_bf = np.append(np.maximum(p_max, 0.0) * np.clip(eta, 0.5, 1.0) / vm, np.inf)
-        if np.all(new_bf >= lim_grid.max()) and np.all(np.isinf(batt_force) | (batt_force >= lim_grid.max())):
-            break
+        if not np.any(new_bf < np.interp(v_out, grid, lim_grid)) and np.all(np.isinf(batt_force)):
+            break  # the battery never limits traction: this pass stands
         batt_force = new_bf
     return t, v_out.copy(), vref
 
@@ -339,11 +340,10 @@ def simulate(problem, strategy: str | Strategy, cycle: Cycle, mode: str = "backw
     settings = settings or default_settings(problem)
     if isinstance(strategy, str):
         strategy = make_strategy(strategy, problem, regen_capacity(problem))
-    model = strategy.model
     if mode == "backward":
         trace = evaluate_motion(problem, strategy, cycle.time_s, cycle.speed_mps, cycle.grade(), settings)
     elif mode == "forward":
-        t, v, vref = forward_motion(problem, model, cycle, settings)
+        t, v, vref = forward_motion(problem, strategy, cycle, settings)
         grade = cycle.resampled(settings.forward_step_s).grade()
         trace = evaluate_motion(problem, strategy, t, v, grade, settings, reference_speed_mps=vref)
     else:

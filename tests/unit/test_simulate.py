@@ -99,3 +99,13 @@ def test_simulate_cli_table_and_errors(tmp_path, capsys):
     assert main(["simulate", str(URBAN), "--cycle", "nope"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "bogus" in err[0] and "nope" in err[1]
+
+
+def test_empty_battery_strands_the_forward_car(urban):
+    low = dataclasses.replace(urban, simulation=dataclasses.replace(urban.simulation, initial_soc=0.203))
+    cyc = get_cycle("us06")
+    back = simulate(low, "series_max_regen", cyc).kpis
+    fwd = simulate(low, "series_max_regen", cyc, "forward").kpis
+    assert back["unmet_traction_s"] > 100  # backward follows the trace and says where it could not
+    assert fwd["soc_end"] >= low.battery.discharge_min_soc - 1e-4  # forward: the power management stops discharge
+    assert fwd["distance_km"] < 0.5 * back["distance_km"] and fwd["max_speed_error_kmh"] > 20
