@@ -121,3 +121,15 @@ def test_regen_capacity_motor_limited(urban):
     unit = urban.powertrain.units[0]
     n = unit.motor_speed_rpm(10.0, 0.306)
     assert float(f) == pytest.approx(float(unit.motor.max_regen_torque_nm(n)) * 7 / (0.97 * 0.306))
+
+
+def test_problem_and_strategy_pickle(urban):
+    """Parameter sweeps ship problems and strategies to worker processes."""
+    import pickle
+
+    from blendopt.strategies import make_strategy
+
+    s = make_strategy("series_max_regen", urban, regen_capacity(urban))
+    s2 = pickle.loads(pickle.dumps(s))
+    assert float(s2.split(0.3, 20.0, 0.5, 1.0).regen_n) == float(s.split(0.3, 20.0, 0.5, 1.0).regen_n)
+    assert pickle.loads(pickle.dumps(urban)).brakes == urban.brakes
