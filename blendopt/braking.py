@@ -125,8 +125,7 @@ def braking_efficiency(model: VehicleModel, front_share, mu, speed_mps=0.0):
     ideal one, mu (F_z1 + F_z2); at zero speed this is z_actual/mu.
     """
     d, _ = lock_limited_decel(model, front_share, mu, speed_mps)
-    _, _, _, r = _load_coefficients(model, speed_mps)
-    a1, a2, _, _ = _load_coefficients(model, speed_mps)
+    a1, a2, _, r = _load_coefficients(model, speed_mps)
     achieved = model.mass_kg * d - r
     return achieved / (np.asarray(mu, dtype=float) * (a1 + a2))
 

@@ -7,6 +7,7 @@ import json
 from blendopt import cycle_analysis
 from blendopt.cycles import SPEED_UNITS, describe_builtins, get_cycle
 from blendopt.problem import load_problem
+from blendopt.units import KMH_PER_MPS
 from blendopt.vehicle import VehicleModel
 
 
@@ -30,8 +31,7 @@ def analysis_inputs(problem):
     def limit(v):
         return pt.regen_force_limit_n("front", v) + pt.regen_force_limit_n("rear", v)
 
-    base = unit.motor.base_speed_rpm * 2 * 3.141592653589793 / 60 / unit.gear_ratio * pt.wheel_radius_m
-    return limit, base
+    return limit, float(unit.vehicle_speed_mps(unit.motor.base_speed_rpm, pt.wheel_radius_m))
 
 
 def cmd_cycle_stats(args) -> int:
@@ -94,7 +94,7 @@ def powertrain_report(problem) -> dict:
                 "axle": u.axle, "motor": m.name, "count": u.count, "gear_ratio": u.gear_ratio,
                 "transmission_efficiency": u.transmission_efficiency, "peak_torque_nm": m.peak_torque_nm,
                 "peak_power_kw": m.peak_power_w / 1e3, "base_speed_rpm": m.base_speed_rpm, "max_speed_rpm": m.max_speed_rpm,
-                "regen_cutoff_kmh": float(m.regen_cutoff_rpm * 2 * 3.141592653589793 / 60 / u.gear_ratio * pt.wheel_radius_m * 3.6),
+                "regen_cutoff_kmh": float(u.vehicle_speed_mps(m.regen_cutoff_rpm, pt.wheel_radius_m) * KMH_PER_MPS),
                 "max_regen_force_n": float(u.regen_force_limit_n(10.0, pt.wheel_radius_m)),
                 "efficiency_map": m.efficiency.note,
             })

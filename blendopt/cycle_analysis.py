@@ -26,6 +26,7 @@ class WheelPower:
     accel_mps2: np.ndarray
     force_n: np.ndarray
     power_w: np.ndarray
+    road_load_n: np.ndarray
 
     @property
     def braking_power_w(self) -> np.ndarray:
@@ -36,18 +37,28 @@ class WheelPower:
         return np.maximum(self.power_w, 0.0)
 
 
-def wheel_power(model: VehicleModel, cycle: Cycle) -> WheelPower:
-    """Wheel force and power per interval (eq. 3.1 solved for the tractive force)."""
-    t, v = cycle.time_s, cycle.speed_mps
+def wheel_force(model: VehicleModel, time_s, speed_mps, grade_rad) -> WheelPower:
+    """Wheel force and power per interval of a speed trace (eq. 3.1 solved for the tractive force).
+
+    The one place the cycle's wheel force is computed: the cycle analysis and
+    the simulator both use it.
+    """
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(speed_mps, dtype=float)
+    grade = np.asarray(grade_rad, dtype=float)
     dt = np.diff(t)
     vm = 0.5 * (v[1:] + v[:-1])
     a = np.diff(v) / dt
-    grade = cycle.grade()
     gm = 0.5 * (grade[1:] + grade[:-1])
-    force = model.mass_kg * a + model.road_load_n(vm, gm)
+    road = model.road_load_n(vm, gm)
     # a car standing still needs no force
-    force = np.where((v[1:] == 0) & (v[:-1] == 0), 0.0, force)
-    return WheelPower(dt, vm, a, force, force * vm)
+    force = np.where((v[1:] == 0) & (v[:-1] == 0), 0.0, model.mass_kg * a + road)
+    return WheelPower(dt, vm, a, force, force * vm, road)
+
+
+def wheel_power(model: VehicleModel, cycle: Cycle) -> WheelPower:
+    """:func:`wheel_force` of a cycle."""
+    return wheel_force(model, cycle.time_s, cycle.speed_mps, cycle.grade())
 
 
 def braking_events(wp: WheelPower, cycle: Cycle) -> list[tuple[int, int]]:

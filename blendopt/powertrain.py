@@ -162,6 +162,10 @@ class DriveUnit:
         """Motor speed [rpm] at a vehicle speed (no slip)."""
         return radps_to_rpm(np.asarray(speed_mps, dtype=float) / wheel_radius_m * self.gear_ratio)
 
+    def vehicle_speed_mps(self, motor_speed_rpm, wheel_radius_m):
+        """Vehicle speed [m/s] at a motor speed (inverse of :meth:`motor_speed_rpm`)."""
+        return rpm_to_radps(motor_speed_rpm) / self.gear_ratio * wheel_radius_m
+
     def regen_force_limit_n(self, speed_mps, wheel_radius_m):
         """Largest regen tyre force of the unit [N] (motor limit through the gear, losses included)."""
         n = self.motor_speed_rpm(speed_mps, wheel_radius_m)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from blendopt import braking
+from blendopt.cycle_analysis import wheel_force
 from blendopt.cycles import Cycle
 from blendopt.errors import BlendoptError
 from blendopt.limits import regen_capacity
@@ -77,13 +78,16 @@ def default_settings(problem) -> SimulationParams:
 
 
 def _traction_split(problem, force_n, v):
-    """Traction force per driven axle, shared in proportion to the axles' limits."""
+    """Traction force per driven axle, shared in proportion to the axles' limits and capped by them.
+
+    Returns (front_n, rear_n, total_limit_n).
+    """
     pt = problem.powertrain
     lim_f = pt.traction_force_limit_n("front", v)
     lim_r = pt.traction_force_limit_n("rear", v)
     total = lim_f + lim_r
     share_f = np.where(total > 0, lim_f / np.where(total > 0, total, 1.0), 0.5)
-    return force_n * share_f, force_n * (1 - share_f), total
+    return np.minimum(force_n * share_f, lim_f), np.minimum(force_n * (1 - share_f), lim_r), total
 
 
 def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, settings: SimulationParams,
@@ -92,13 +96,8 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     model = strategy.model
     t = np.asarray(time_s, dtype=float)
     v = np.asarray(speed_mps, dtype=float)
-    dt = np.diff(t)
-    vm = 0.5 * (v[1:] + v[:-1])
-    a = np.diff(v) / dt
-    gm = 0.5 * (grade_rad[1:] + grade_rad[:-1])
-    standing = (v[1:] == 0) & (v[:-1] == 0)
-    road = model.road_load_n(vm, gm)
-    force = np.where(standing, 0.0, model.mass_kg * a + road)
+    wp = wheel_force(model, t, v, grade_rad)
+    dt, vm, a, force, road = wp.dt_s, wp.speed_mps, wp.accel_mps2, wp.force_n, wp.road_load_n
     braking_mask = force < 0
     z = np.where(braking_mask, (road - force) / model.weight_n, 0.0)
     traction = np.where(braking_mask, 0.0, force)
@@ -109,7 +108,6 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     if pt is not None:
         tr_f, tr_r, tr_lim = _traction_split(problem, traction, vm)
         unmet = traction > tr_lim * (1 + 1e-9)
-        tr_f, tr_r = np.minimum(tr_f, pt.traction_force_limit_n("front", vm)), np.minimum(tr_r, pt.traction_force_limit_n("rear", vm))
         p_trac = pt.electrical_power_w("front", tr_f, vm) + pt.electrical_power_w("rear", tr_r, vm)
     else:
         unmet = traction > 0
@@ -186,8 +184,7 @@ def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: Simulati
     aref = np.append(np.diff(vref) / dt, 0.0)
     m = model.mass_kg
     road_load = model.road_load_terms()
-    cz = 0.5 * model.environment.air_density_kgpm3 * model.vehicle.aero.downforce_area_m2
-    w = model.weight_n
+    normal_load = model.normal_load_terms()
     cos_g, sin_g = np.cos(grade), np.sin(grade)
     kp, ki = settings.driver_kp_per_s, settings.driver_ki_per_s2
     mu = settings.road_grip
@@ -213,7 +210,7 @@ def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: Simulati
         for k in range(t.size - 1):
             e = vr[k] - v
             road = road_load(v, cg[k], sg[k], 1.0 if v > 0.0 else 0.0)
-            normal = w * cg[k] + cz * v * v
+            normal = normal_load(v, cg[k])
             # the driver knows the cycle's acceleration, not the road load: the PI makes up drag,
             # rolling resistance and grade
             f_cmd = m * (ar[k] + kp * e + ki * integ)

@@ -82,6 +82,16 @@ class VehicleModel:
         return total * aero.downforce_front_share, total * (1.0 - aero.downforce_front_share)
 
     # -- road loads -------------------------------------------------------
+    def normal_load_terms(self):
+        """A function ``(v, cos_grade) -> total normal load [N]`` (W cos a + downforce), floats or arrays."""
+        cz = 0.5 * self.environment.air_density_kgpm3 * self.vehicle.aero.downforce_area_m2
+        w = self.weight_n
+
+        def normal_load(v, cos_g):
+            return w * cos_g + cz * v * v
+
+        return normal_load
+
     def road_load_terms(self):
         """A function ``(v, cos_grade, sin_grade, moving) -> road load [N]`` for floats or arrays.
 
@@ -93,13 +103,13 @@ class VehicleModel:
         rho = self.environment.air_density_kgpm3
         aero = self.vehicle.aero
         cd = 0.5 * rho * aero.drag_coefficient * aero.frontal_area_m2
-        cz = 0.5 * rho * aero.downforce_area_m2
         f0, k = self.vehicle.rolling_resistance.f0, self.vehicle.rolling_resistance.k_s2pm2
         w = self.weight_n
+        normal_load = self.normal_load_terms()
 
         def road_load(v, cos_g, sin_g, moving):
             v2 = v * v
-            return cd * v2 + (f0 + k * v2) * (w * cos_g + cz * v2) * moving + w * sin_g
+            return cd * v2 + (f0 + k * v2) * normal_load(v, cos_g) * moving + w * sin_g
 
         return road_load
 
