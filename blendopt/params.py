@@ -406,6 +406,8 @@ class EfficiencyMap:
             return self
         step = float(t[1] - t[0])
         n_new = int(np.ceil((t[0] - torque_min_nm) / step - 1e-9))
+        if n_new <= 0:  # already extended to within rounding of torque_min_nm (a copy of an extended map)
+            return self
         new_t = t[0] - step * np.arange(n_new, 0, -1)
         k = min(fit_points, int(np.sum(t < 0)))
         tt = np.abs(t[:k])

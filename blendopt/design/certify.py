@@ -23,8 +23,17 @@ limit is capped (every bus power between the polygon's least and its largest
 is reachable, the polygon being convex), and the stored power is increasing in
 it, so the bound on stored power is E I(min(bound on bus power, limit)).
 
+Each unit's power is evaluated as its exact quadratic pieces at the point's
+speed (:class:`~blendopt.design.power.RegenPower`, the simulator's power model
+rearranged), so the search is a few numpy passes over all points at once; it
+runs only on points whose polygon is non-empty. On a car with one drive unit
+whose power never falls up to its largest admissible force (proved from the
+pieces' derivatives) the frontier's maximum is that force itself, with no
+piece search.
+
 The search's best point (scaled back along the segment to the polygon's lowest
-corner when the battery binds) starts the NLP. Cars with more than one drive
+corner when the battery binds: the first crossing of the limit, the exact root
+on the crossing piece) starts the NLP. Cars with more than one drive
 unit on an axle have no certificate here (their cells are reported
 uncertified).
 
@@ -37,8 +46,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from blendopt.design.pieces import nondecreasing, piece_max, quadratic, sorted_breaks
-from blendopt.design.reduce import Reduced, UnitInfo, stored_power_w, unit_infos, unit_power_w
+from blendopt.design.pieces import piece_max, quadratic, sorted_breaks
+from blendopt.design.power import RegenPower, scale_to_limit
+from blendopt.design.reduce import Reduced, UnitInfo, stored_power_w, unit_infos
 
 ROUNDING_REL = 1e-9  # relative slack on the bound for floating-point rounding
 
@@ -60,9 +70,16 @@ class Frontier:
     def upper(self, x):
         """Largest rear regen force [N] at front regen force(s) x [N], shape (N,) or (N, M)."""
         x = np.asarray(x, dtype=float)
-        if x.ndim == 1:
-            return np.min(self.up_s * x[:, None] + self.up_b, axis=1)
-        return np.min(self.up_s[:, None, :] * x[:, :, None] + self.up_b[:, None, :], axis=2)
+        col = (lambda a, j: a[:, j]) if x.ndim == 1 else (lambda a, j: a[:, j:j + 1])
+        out = col(self.up_s, 0) * x + col(self.up_b, 0)
+        for j in range(1, self.up_s.shape[1]):
+            np.minimum(out, col(self.up_s, j) * x + col(self.up_b, j), out=out)
+        return out
+
+    def take(self, idx) -> Frontier:
+        """The polygons of a subset of the points."""
+        return Frontier(self.front, self.rear, self.x_lo[idx], self.x_hi[idx], self.up_s[idx], self.up_b[idx],
+                        self.low_s[idx], self.low_b[idx], self.feasible[idx])
 
     def lower(self, x):
         """Smallest rear regen force [N] at front regen force(s) x [N] (shape (N,))."""
@@ -120,10 +137,11 @@ def frontier(problem, red: Reduced) -> Frontier:
     return Frontier(front, rear, x_lo, x_hi, up_s, up_b, low_s, low_b, ok)
 
 
-def _power(problem, info: UnitInfo | None, r, v):
-    if info is None:
+def _pw(model: RegenPower | None, r, cell=None):
+    """DC power [W] of a unit's quadratic pieces at forces r (zeros without the unit)."""
+    if model is None:
         return np.zeros(np.shape(r))
-    return unit_power_w(problem, info, np.maximum(r, 0.0), v)
+    return model.power(r, cell)
 
 
 def frontier_breaks(fr: Frontier) -> np.ndarray:
@@ -142,40 +160,49 @@ def frontier_breaks(fr: Frontier) -> np.ndarray:
         yk = fr.rear.breaks_n[None, :]
         for a in range(j):
             s = fr.up_s[:, a:a + 1]
+            if not np.any(s):  # a level line never crosses a rear node
+                continue
             with np.errstate(divide="ignore", invalid="ignore"):
                 cands.append(np.where(s != 0, (yk - fr.up_b[:, a:a + 1]) / np.where(s != 0, s, 1.0), np.nan))
     return sorted_breaks(fr.x_lo, fr.x_hi, *cands)
 
 
-def rear_monotone(problem, fr: Frontier, v) -> np.ndarray:
-    """Per point: the rear motor's power never falls with force on [0, largest reachable rear force]."""
+def rear_monotone(problem, fr: Frontier, v, model: RegenPower | None = None) -> np.ndarray:
+    """Per point: the rear motor's power never falls with force on [0, largest reachable rear force].
+
+    The largest reachable rear force is the frontier's maximum over [x_lo, x_hi]
+    (at one of its breaks: the frontier is piecewise linear). ``model``: the rear
+    unit's :class:`~blendopt.design.power.RegenPower` at the points (built if not given).
+    """
     n = fr.x_lo.size
     if fr.rear is None:
         return np.ones(n, dtype=bool)
-    y_max = np.maximum(fr.upper(fr.x_lo), fr.upper(fr.x_hi))
-    y_max = np.maximum(y_max, 0.0)
-    yb = sorted_breaks(np.zeros(n), y_max, fr.rear.breaks_n[None, :])
-    vv = v[:, None]
-    p0 = _power(problem, fr.rear, yb[:, :-1], vv)
-    p1 = _power(problem, fr.rear, yb[:, 1:], vv)
-    pm = _power(problem, fr.rear, 0.5 * (yb[:, :-1] + yb[:, 1:]), vv)
-    tol = 1e-9 * np.maximum(np.abs(p1), 1.0)
-    return np.all(nondecreasing(p0, pm, p1, tol), axis=1)
+    if model is None:
+        model = RegenPower.build(problem, fr.rear, v)
+    y_max = np.maximum(fr.upper(frontier_breaks(fr)).max(axis=1), 0.0)
+    return model.monotone_upto(y_max)
+
+
+def _best_upto(model: RegenPower | None, c) -> np.ndarray:
+    """max over 0 <= y <= c of a unit's power [W] (exact, piecewise quadratic), c shape (N, M)."""
+    if model is None:
+        return np.zeros(np.shape(c))
+    n, m = c.shape
+    cc = np.maximum(c, 0.0).reshape(-1)
+    rep = RegenPower(model.nodes_n, model.alpha, model.beta, np.repeat(model.row, m), model.first_fall_n)
+    yb = sorted_breaks(np.zeros(cc.size), cc, model.nodes_n[None, :])
+    y0, y1 = yb[:, :-1], yb[:, 1:]
+    ym = 0.5 * (y0 + y1)
+    cell = rep.cell(ym)
+    best, _ = piece_max(rep.power(y0, cell), rep.power(ym, cell), rep.power(y1, cell))
+    return best.max(axis=1).reshape(n, m)
 
 
 def best_rear_upto(problem, rear: UnitInfo | None, c, v) -> np.ndarray:
     """max over 0 <= y <= c of the rear motor's power [W] (exact, piecewise quadratic), c shape (N, M)."""
     if rear is None:
         return np.zeros(np.shape(c))
-    n, m = c.shape
-    cc = np.maximum(c, 0.0).reshape(-1)
-    vv = np.repeat(v, m)
-    yb = sorted_breaks(np.zeros(cc.size), cc, rear.breaks_n[None, :])
-    p0 = _power(problem, rear, yb[:, :-1], vv[:, None])
-    p1 = _power(problem, rear, yb[:, 1:], vv[:, None])
-    pm = _power(problem, rear, 0.5 * (yb[:, :-1] + yb[:, 1:]), vv[:, None])
-    best, _ = piece_max(p0, pm, p1)
-    return best.max(axis=1).reshape(n, m)
+    return _best_upto(RegenPower.build(problem, rear, v), np.asarray(c, dtype=float))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -210,7 +237,11 @@ class Certificate:
 
 
 def certify_points(problem, red: Reduced) -> Certificate:
-    """Upper bound on stored power and the best search point at every reduced point."""
+    """Upper bound on stored power and the best search point at every reduced point.
+
+    The search runs on the points whose regen polygon is non-empty, with each
+    unit's power as exact quadratic pieces (:class:`~blendopt.design.power.RegenPower`).
+    """
     n = red.size
     infos = unit_infos(problem)
     _, _, supported = axle_units(problem)
@@ -219,78 +250,104 @@ def certify_points(problem, red: Reduced) -> Certificate:
         feasible = red.axles_feasible.copy()
         return Certificate(nan if infos else np.zeros(n), np.zeros((len(infos), n)), np.zeros(n),
                            np.zeros(n, bool), feasible, np.zeros(n, bool), supported or not infos)
-    fr = frontier(problem, red)
-    v = red.speed_mps
-    xb = frontier_breaks(fr)
-    x0, x1 = xb[:, :-1], xb[:, 1:]
-    xm = 0.5 * (x0 + x1)
-    vv = v[:, None]
-
-    def bus(x):
-        return _power(problem, fr.front, x, vv) + _power(problem, fr.rear, fr.upper(x), vv)
-
-    h0, hm, h1 = bus(x0), bus(xm), bus(x1)
-    piece_best, t = piece_max(h0, hm, h1)
-    k = np.argmax(piece_best, axis=1)
-    rows = np.arange(n)
-    q_best = piece_best[rows, k]
-    x_best = x0[rows, k] + t[rows, k] * (x1[rows, k] - x0[rows, k])
-    exact = rear_monotone(problem, fr, v)
+    fr_all = frontier(problem, red)
+    idx = np.nonzero(fr_all.feasible)[0]
+    fr = fr_all.take(idx)
+    m = idx.size
+    v = red.speed_mps[idx]
+    pf = None if fr.front is None else RegenPower.build(problem, fr.front, v)
+    pr = None if fr.rear is None else RegenPower.build(problem, fr.rear, v)
+    # one unit on the car whose power never falls up to its largest force: the search's maximum is that force
+    if pr is None:
+        short = pf.monotone_upto(fr.x_hi)
+    elif pf is None:
+        short = pr.monotone_upto(np.maximum(fr.upper(fr.x_hi), 0.0))
+    else:
+        short = np.zeros(m, bool)
+    x_best = fr.x_hi.copy()
+    q_best = np.where(short, _pw(pf, fr.x_hi) + _pw(pr, np.maximum(fr.upper(fr.x_hi), 0.0)), 0.0)
+    exact = short.copy()
     q_bound = q_best.copy()
-    relax = ~exact & fr.feasible
-    if np.any(relax):
-        q_bound[relax] = _relaxed_bound(problem, fr, red, np.nonzero(relax)[0], xb)
-        q_bound = np.maximum(q_bound, q_best)
+    gen = np.nonzero(~short)[0]
+    if gen.size:
+        xg, qg, eg, bg = _frontier_search(fr.take(gen), None if pf is None else pf.take(gen),
+                                          None if pr is None else pr.take(gen))
+        x_best[gen], q_best[gen], exact[gen], q_bound[gen] = xg, qg, eg, bg
     y_best = fr.upper(x_best)
     # the battery: cap the bus power, scale the best point back toward the polygon's lowest corner
-    p_max = red.battery_w
+    p_max = red.battery_w[idx]
     binding = q_best > p_max
     x_c, y_c = fr.x_lo, np.maximum(fr.lower(fr.x_lo), 0.0)
-    q_c = _power(problem, fr.front, x_c, v) + _power(problem, fr.rear, y_c, v)
+    q_c = _pw(pf, x_c) + _pw(pr, y_c)
     battery_ok = q_c <= p_max * (1 + 1e-12) + 1e-9
-    if np.any(binding):
-        lo_a, hi_a = np.zeros(n), np.ones(n)
-        for _ in range(60):
-            a = 0.5 * (lo_a + hi_a)
-            q = (_power(problem, fr.front, x_c + a * (x_best - x_c), v)
-                 + _power(problem, fr.rear, y_c + a * (y_best - y_c), v))
-            over = q > p_max
-            hi_a = np.where(over, a, hi_a)
-            lo_a = np.where(over, lo_a, a)
-        a = np.where(binding, lo_a, 1.0)
-        x_best = x_c + a * (x_best - x_c)
-        y_best = y_c + a * (y_best - y_c)
-    bus_best = _power(problem, fr.front, x_best, v) + _power(problem, fr.rear, y_best, v)
-    feasible = fr.feasible & battery_ok
-    upper = stored_power_w(problem.battery, red.soc, np.minimum(q_bound, p_max))
+    b = np.nonzero(binding & battery_ok)[0]
+    if b.size:
+        parts = [(mod.take(b), s0[b], s1[b]) for mod, s0, s1 in ((pf, x_c, x_best), (pr, y_c, y_best))
+                 if mod is not None]
+        a = scale_to_limit(parts, p_max[b])
+        x_best[b] = x_c[b] + a * (x_best[b] - x_c[b])
+        y_best[b] = y_c[b] + a * (y_best[b] - y_c[b])
+    bus_best = _pw(pf, x_best) + _pw(pr, y_best)
+    upper = stored_power_w(problem.battery, red.soc[idx], np.minimum(q_bound, p_max))
     upper = upper * (1 + ROUNDING_REL) + 1e-6
+
+    def full(values, fill, dtype=float):
+        out = np.full(n, fill, dtype=dtype)
+        out[idx] = values
+        return out
+
+    feasible = full(battery_ok, False, bool)
+    ok = battery_ok
     regen = np.zeros((len(infos), n))
     if fr.front is not None:
-        regen[fr.front.index] = np.where(feasible, x_best, 0.0)
+        regen[fr.front.index, idx] = np.where(ok, x_best, 0.0)
     if fr.rear is not None:
-        regen[fr.rear.index] = np.where(feasible, np.maximum(y_best, 0.0), 0.0)
-    return Certificate(np.where(feasible, upper, np.nan), regen, np.where(feasible, bus_best, 0.0), exact,
-                       feasible, binding & feasible, True)
+        regen[fr.rear.index, idx] = np.where(ok, np.maximum(y_best, 0.0), 0.0)
+    return Certificate(full(np.where(ok, upper, np.nan), np.nan), regen, full(np.where(ok, bus_best, 0.0), 0.0),
+                       full(exact & ok, False, bool), feasible, full(binding & ok, False, bool), True)
 
 
-def _relaxed_bound(problem, fr: Frontier, red: Reduced, idx, xb) -> np.ndarray:
+def _frontier_search(fr: Frontier, pf: RegenPower | None, pr: RegenPower | None):
+    """(best front force, its bus power, exact, bus-power bound) of the piecewise-quadratic frontier search."""
+    m = fr.x_lo.size
+    xb = frontier_breaks(fr)
+    yb = np.maximum(fr.upper(xb), 0.0)  # the frontier is linear between its breaks
+    x0, x1, y0, y1 = xb[:, :-1], xb[:, 1:], yb[:, :-1], yb[:, 1:]
+    xm, ym = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    # every piece lies in one cell of each map: one quadratic per unit and piece
+    af, bf = (0.0, 0.0) if pf is None else pf.coefficients(xm)
+    ar, br = (0.0, 0.0) if pr is None else pr.coefficients(ym)
+
+    def bus(x, y):
+        return x * (af + bf * x) + y * (ar + br * y)
+
+    piece_best, t = piece_max(bus(x0, y0), bus(xm, ym), bus(x1, y1))
+    k = np.argmax(piece_best, axis=1)
+    rows = np.arange(m)
+    q_best = piece_best[rows, k]
+    x_best = x0[rows, k] + t[rows, k] * (x1[rows, k] - x0[rows, k])
+    exact = np.ones(m, bool) if pr is None else pr.monotone_upto(yb.max(axis=1))
+    q_bound = q_best.copy()
+    relax = np.nonzero(~exact)[0]
+    if relax.size:
+        q_bound[relax] = np.maximum(_relaxed_bound(fr.take(relax), None if pf is None else pf.take(relax),
+                                                   None if pr is None else pr.take(relax), xb[relax]), q_best[relax])
+    return x_best, q_best, exact, q_bound
+
+
+def _relaxed_bound(fr: Frontier, pf: RegenPower | None, pr: RegenPower | None, xb) -> np.ndarray:
     """Bus-power bound where the rear power may fall with force: per piece (cut into eight),
     the front's exact maximum plus the rear's best at any force up to the frontier."""
-    x = xb[idx]
-    v = red.speed_mps[idx]
+    n = xb.shape[0]
     sub = np.linspace(0.0, 1.0, 9)
-    a, b = x[:, :-1, None], x[:, 1:, None]
+    a, b = xb[:, :-1, None], xb[:, 1:, None]
     pts = a + (b - a) * sub[None, None, :]
-    s0, s1 = pts[..., :-1].reshape(len(idx), -1), pts[..., 1:].reshape(len(idx), -1)
-    vv = v[:, None]
-    f0 = _power(problem, fr.front, s0, vv)
-    f1 = _power(problem, fr.front, s1, vv)
-    fm = _power(problem, fr.front, 0.5 * (s0 + s1), vv)
-    front_best, _ = piece_max(f0, fm, f1)
-    sub_fr = Frontier(fr.front, fr.rear, fr.x_lo[idx], fr.x_hi[idx], fr.up_s[idx], fr.up_b[idx], fr.low_s[idx],
-                      fr.low_b[idx], fr.feasible[idx])
-    y_top = np.maximum(sub_fr.upper(s0), sub_fr.upper(s1))
-    rear_best = best_rear_upto(problem, fr.rear, y_top, v)
+    s0, s1 = pts[..., :-1].reshape(n, -1), pts[..., 1:].reshape(n, -1)
+    sm = 0.5 * (s0 + s1)
+    cell = None if pf is None else pf.cell(sm)
+    front_best, _ = piece_max(_pw(pf, s0, cell), _pw(pf, sm, cell), _pw(pf, s1, cell))
+    y_top = np.maximum(fr.upper(s0), fr.upper(s1))
+    rear_best = _best_upto(pr, y_top)
     return np.max(front_best + rear_best, axis=1)
 
 

@@ -3,14 +3,16 @@
 Premise (checked per point, on every piece of the efficiency map the point can
 reach): no axle has more than one drive unit, and each motor's DC power never
 falls as its regen force grows (the derivative of each quadratic piece is >= 0
-at both of its ends, so on the whole piece). Then:
+at both of its ends, so on the whole piece; in closed form,
+:meth:`~blendopt.design.power.RegenPower.monotone_upto`). Then:
 
 * one regen variable (one drive unit on the car): stored power rises with the
   regen force, so the optimum is the smallest active upper bound: the motor
   envelope, the total-regen cap, the axle rules (series: the front force limit
   for a front motor, the rear's for a rear motor; parallel: the K_b friction
   line's band), and, where the battery binds, the force whose DC power is the
-  battery's limit (found by bisection on the monotone power);
+  battery's limit (the exact root on the power's quadratic pieces,
+  :func:`~blendopt.design.power.scale_to_limit`);
 * one motor on each axle: the optimum lies on the regen polygon's upper
   frontier, where the certificate's piecewise-quadratic search
   (:mod:`blendopt.design.certify`) is exact; the fast path takes its point.
@@ -28,8 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from blendopt.design.certify import Certificate, axle_units
-from blendopt.design.pieces import nondecreasing, sorted_breaks
-from blendopt.design.reduce import Reduced, unit_infos, unit_power_w
+from blendopt.design.power import RegenPower, scale_to_limit
+from blendopt.design.reduce import Reduced, unit_infos
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -43,13 +45,7 @@ class FastResult:
 
 def monotone_upto(problem, info, r_max, v) -> np.ndarray:
     """Per point: the unit's DC power is nondecreasing in regen force on [0, r_max] [N] at speed v [m/s]."""
-    n = np.size(r_max)
-    rb = sorted_breaks(np.zeros(n), np.maximum(r_max, 0.0), info.breaks_n[None, :])
-    vv = np.asarray(v, dtype=float)[:, None]
-    p0 = unit_power_w(problem, info, rb[:, :-1], vv)
-    p1 = unit_power_w(problem, info, rb[:, 1:], vv)
-    pm = unit_power_w(problem, info, 0.5 * (rb[:, :-1] + rb[:, 1:]), vv)
-    return np.all(nondecreasing(p0, pm, p1, 1e-9 * np.maximum(np.abs(p1), 1.0)), axis=1)
+    return RegenPower.build(problem, info, v).monotone_upto(r_max)
 
 
 def single_unit_bounds(red: Reduced, axle: str, cap_n):
@@ -82,30 +78,25 @@ def fast_path(problem, red: Reduced, cert: Certificate) -> FastResult:
         tol = 1e-9 * np.maximum(red.demand_n, 1.0)
         feasible = red.axles_feasible & (r_lo <= r_hi + tol)
         r_hi = np.maximum(r_hi, r_lo)
-        applies = monotone_upto(problem, info, r_hi, v)
+        pw = RegenPower.build(problem, info, v)
+        applies = pw.monotone_upto(r_hi)
         p_max = red.battery_w
-        p_hi = unit_power_w(problem, info, r_hi, v)
-        p_lo = unit_power_w(problem, info, r_lo, v)
+        p_hi = pw.power(r_hi)
+        p_lo = pw.power(r_lo)
         feasible &= p_lo <= p_max * (1 + 1e-12) + 1e-9
         binding = feasible & (p_hi > p_max)
         r = r_hi.copy()
-        if np.any(binding):
+        if np.any(binding):  # the first force whose DC power reaches the battery's limit (exact root)
             idx = np.nonzero(binding)[0]
-            a, b = r_lo[idx], r_hi[idx]
-            target = p_max[idx]
-            for _ in range(64):  # bisection on the monotone power: P(a) <= target < P(b)
-                mid = 0.5 * (a + b)
-                over = unit_power_w(problem, info, mid, v[idx]) > target
-                b = np.where(over, mid, b)
-                a = np.where(over, a, mid)
-            r[idx] = a
+            a = scale_to_limit([(pw.take(idx), r_lo[idx], r_hi[idx])], p_max[idx])
+            r[idx] = r_lo[idx] + a * (r_hi[idx] - r_lo[idx])
         regen[info.index] = np.where(feasible, r, 0.0)
         return FastResult(regen, applies & feasible, feasible)
     # one motor per axle: the certificate's frontier search is exact where both powers rise with force
     applies = np.ones(n, dtype=bool)
     for info in (front, rear):
         if info is not None:
-            applies &= monotone_upto(problem, info, red.cap_n[info.index], v)
+            applies &= RegenPower.build(problem, info, v).monotone_upto(red.cap_n[info.index])
     feasible = cert.feasible
     return FastResult(np.where(feasible, cert.regen_n, 0.0), applies & cert.exact & feasible, feasible)
 

@@ -50,3 +50,19 @@ def sorted_breaks(lo, hi, *candidates):
         c = np.where(np.isfinite(c), c, lo[:, None])
         cols.append(np.clip(c, lo[:, None], hi[:, None]))
     return np.sort(np.concatenate(cols, axis=1), axis=1)
+
+
+def first_crossing(h0, hm, h1, level):
+    """Smallest t in [0, 1] where the quadratic through three values reaches ``level`` (elementwise).
+
+    Assumes h0 <= level (t = 0 where h0 already reaches it) and h1 >= level; the
+    numerically stable root t = 2 (level - h0) / (B + sqrt(B^2 + 4 A (level - h0))),
+    which is the first crossing whether the quadratic is convex or concave.
+    """
+    b, a = quadratic(h0, hm, h1)
+    c = np.minimum(np.asarray(h0, float) - level, 0.0)
+    d = np.maximum(b * b - 4.0 * a * c, 0.0)
+    den = b + np.sqrt(d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(den > 0, -2.0 * c / np.where(den > 0, den, 1.0), 0.0)
+    return np.clip(np.where(c < 0, t, 0.0), 0.0, 1.0)
