@@ -290,24 +290,8 @@ def table_from_solutions(problem, spec: DesignSpec, axes, sol: PointSolutions, e
 # ---------------------------------------------------------------------------
 
 BACKOFF_TOL_N = 0.5  # the back-off runs until no checked point breaks a rule by more than this [N] (target: 1 N)
-BACKOFF_ROUNDS = 16
+BACKOFF_ROUNDS = 30
 FINAL_SEED = 1_000_003  # the final check draws points the back-off never saw
-
-
-def _box_corners(axes, x) -> np.ndarray:
-    """Flat indices (P, 2^d) of the grid corners of each point's box."""
-    idx = []
-    for k, a in enumerate(axes):
-        vals = a.values
-        i = np.clip(np.searchsorted(vals, np.clip(x[:, k], vals[0], vals[-1]), side="right") - 1, 0, vals.size - 2)
-        idx.append(i)
-    d = len(axes)
-    shape = tuple(a.values.size for a in axes)
-    corners = []
-    for c in range(1 << d):
-        sel = [idx[k] + ((c >> k) & 1) for k in range(d)]
-        corners.append(np.ravel_multi_index(sel, shape))
-    return np.stack(corners, axis=1)
 
 
 RULE_MARGIN_N = 1.0  # every cell keeps its front force this far inside the band of the axle rules [N]
@@ -378,15 +362,51 @@ def grip_edge_tightening(problem, spec: DesignSpec, axes, margin_n: float = RULE
     return tight, edge
 
 
+# The axes each rule's limit depends on. A margin a violation calls for is applied to every cell that shares the
+# violating box's corners on those axes, at every node of the other axes: the limit is the same there, and where
+# it binds the cells hold the same forces, so the same chord error recurs in boxes the random points missed
+# (measured on urban_fwd: the battery's taper between SoC 0.7875 and 0.8 at 30-40 km/h broke the limit by up to
+# 11 N in a fresh 250,000-point sample after 16 rounds of corner-only back-off).
+RULE_AXES = {"front_grip": ("decel_g", "speed_kmh", "mu"), "rear_grip": ("decel_g", "speed_kmh", "mu"),
+             "front_min_rate": ("decel_g", "speed_kmh"), "rear_min_rate": ("decel_g", "speed_kmh"),
+             "stability": ("decel_g", "speed_kmh"), "front_motor": ("speed_kmh",), "rear_motor": ("speed_kmh",),
+             "battery": ("speed_kmh", "soc")}
+BACKOFF_CLEAN_ROUNDS = 2  # the back-off stops after this many consecutive rounds of fresh points find nothing
+
+
+def _spread_margin(axes, x, add, rule) -> np.ndarray:
+    """A margin per cell (C order): at each point's box corners on the rule's axes (:data:`RULE_AXES`), the
+    largest ``add`` among the points sharing them, at every node of the other axes."""
+    names = [a.name for a in axes]
+    dep = [k for k, nm in enumerate(names) if nm in RULE_AXES.get(rule, names)]
+    shape = tuple(a.values.size for a in axes)
+    red_shape = tuple(shape[k] for k in dep)
+    red = np.zeros(red_shape)
+    lo_idx = []
+    for k in dep:
+        vals = axes[k].values
+        lo_idx.append(np.clip(np.searchsorted(vals, np.clip(x[:, k], vals[0], vals[-1]), side="right") - 1, 0,
+                              vals.size - 2))
+    for c in range(1 << len(dep)):
+        sel = tuple(lo_idx[j] + ((c >> j) & 1) for j in range(len(dep)))
+        np.maximum.at(red, sel, add)
+    full = red.reshape(tuple(shape[k] if k in dep else 1 for k in range(len(shape))))
+    return np.broadcast_to(full, shape).ravel()
+
+
 def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points: int, nlp=None, solver="auto",
              progress=None, initial: Tightening | None = None) -> tuple[PointSolutions, Tightening, dict]:
     """Tighten the cells around every violation the checker finds until none is left.
 
-    Each round checks the table (cells, box centres, ``check_points`` random
-    points); for each violating point the margin that cures its rule (front
-    force ceiling or floor, a motor's limit, the battery's) grows at the
-    corners of its box by 1.5 times the violation plus 0.1 N, and those cells
-    are designed again.
+    Each round checks the table (cells, box centres, ``check_points`` fresh
+    random points); for each violating point the margin that cures its rule
+    (front force ceiling or floor, a motor's limit, the battery's) grows by 1.5
+    times the violation plus 0.1 N at the corners of its box on the axes the
+    rule's limit depends on, at every node of the others
+    (:data:`RULE_AXES`), and those cells are designed again. The rounds stop
+    after :data:`BACKOFF_CLEAN_ROUNDS` consecutive rounds find no point over
+    :data:`BACKOFF_TOL_N` (or after :data:`BACKOFF_ROUNDS`; the report says
+    whether it converged).
     """
     from blendopt.design.check import CURE, RULES, check_table
 
@@ -399,6 +419,8 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
     stored0 = sol.stored_w.copy()
     history = []
     first = None
+    clean = 0
+    converged = False
     for rnd in range(BACKOFF_ROUNDS):
         table = table_from_solutions(problem, spec, axes, sol)
         res = check_table(problem, table, check_points, seed=rnd)  # fresh random points every round
@@ -408,10 +430,14 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
             first = summary
         bad = res.worst_n > BACKOFF_TOL_N
         if not bad.any():
-            break
+            clean += 1
+            if clean >= BACKOFF_CLEAN_ROUNDS:
+                converged = True
+                break
+            continue
+        clean = 0
         x = np.stack([res.decel_g, res.speed_mps * KMH_PER_MPS, res.soc] + ([res.mu] if len(axes) > 3 else []),
                      axis=1)[bad]
-        corners = _box_corners(axes, x)
         changed = np.zeros(n, bool)
         for k, rule in enumerate(RULES):
             cure = CURE.get(rule)
@@ -420,24 +446,21 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
             if cure is None or not hit.any():
                 continue
             add = 1.5 * amt[hit] + 0.1
-            cc = corners[hit]
-            vals = np.repeat(add, cc.shape[1])
-            flat = cc.ravel()
+            if cure == "battery":
+                add = add * np.maximum(res.speed_mps[bad][hit], 1.0)  # N at the point's speed -> W
+            margin = _spread_margin(axes, x[hit], add, rule)
             if cure == "hi":
-                np.add.at(tight.hi_n, flat, 0.0)
-                np.maximum.at(tight.hi_n, flat, tight.hi_n[flat] + vals)
+                tight.hi_n[:] += margin
             elif cure == "lo":
-                np.maximum.at(tight.lo_n, flat, tight.lo_n[flat] + vals)
+                tight.lo_n[:] += margin
             elif cure == "battery":
-                vv = np.repeat(np.maximum(res.speed_mps[bad][hit], 1.0), cc.shape[1])
-                np.maximum.at(tight.battery_w, flat, tight.battery_w[flat] + vals * vv)
+                tight.battery_w[:] += margin
             else:
                 info = front if cure == "cap_front" else rear
                 if info is None:
                     continue
-                row = tight.cap_n[info.index]
-                np.maximum.at(row, flat, row[flat] + vals)
-            changed[flat] = True
+                tight.cap_n[info.index] += margin
+            changed |= margin > 0
         idx = np.nonzero(changed & sol.feasible)[0]
         if idx.size == 0:
             break
@@ -449,6 +472,8 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
     cost = float((stored0 - sol.stored_w)[feas].sum())
     report = {
         "rounds": len(history),
+        "converged": converged,
+        "clean_rounds_required": BACKOFF_CLEAN_ROUNDS,
         "tolerance_n": BACKOFF_TOL_N,
         "before": first,
         "after": history[-1],

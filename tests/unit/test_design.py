@@ -140,6 +140,31 @@ def test_designed_table_is_certified_and_passes_its_own_recertification(small_ta
     assert again.ok, again.summary()
 
 
+def test_backoff_converges_and_the_final_check_finds_nothing_over_1_n(small_table):
+    _, table = small_table
+    assert table.meta["backoff"]["converged"], table.meta["backoff"]
+    assert table.meta["check"]["over_1_n"] == 0, table.meta["check"]
+
+
+def test_backoff_spreads_a_margin_over_the_axes_its_rule_does_not_depend_on():
+    """A battery violation inside the box speed [10, 20] km/h x SoC [0.7, 0.8]: its margin lands on the four
+    (speed, SoC) corners at every deceleration and grip node and nowhere else; the larger of two adds wins."""
+    from blendopt.design.grid import _spread_margin
+    from blendopt.lut import Axis
+
+    axes = (Axis("decel_g", "g", np.array([0.0, 0.5, 1.0]), "low"),
+            Axis("speed_kmh", "km/h", np.array([0.0, 10.0, 20.0, 30.0]), "low"),
+            Axis("soc", "-", np.array([0.5, 0.7, 0.8]), "high"), Axis("mu", "-", np.array([0.5, 1.0]), "low"))
+    x = np.array([[0.2, 12.0, 0.75, 0.6], [0.9, 15.0, 0.71, 0.9]])
+    m = _spread_margin(axes, x, np.array([3.0, 5.0]), "battery").reshape(3, 4, 3, 2)
+    expect = np.zeros((3, 4, 3, 2))
+    expect[:, 1:3, 1:3, :] = 5.0
+    np.testing.assert_array_equal(m, expect)
+    # a motor's limit depends on speed alone: every SoC too
+    m = _spread_margin(axes, x[:1], np.array([3.0]), "front_motor").reshape(3, 4, 3, 2)
+    assert (m[:, 1:3] == 3.0).all() and (m[:, [0, 3]] == 0.0).all()
+
+
 def _corrupt(table, name, delta):
     t = dataclasses.replace(table, values=table.values.copy())
     flat = t.values.reshape(-1, t.values.shape[-1])
