@@ -323,7 +323,8 @@ def grip_edge_tightening(problem, spec: DesignSpec, axes, margin_n: float = RULE
     architecture cannot serve (the K_b line alone already at an axle's limit)
     get no regen: friction on the K_b line alone there, as in the infeasible
     cell, so interpolation adds nothing to the hydraulic system's own grip
-    excess. The battery's limit is lowered by :data:`BATTERY_MARGIN_REL` everywhere.
+    excess. The battery's limit is lowered by :data:`BATTERY_MARGIN_REL` everywhere, each motor's
+    limit by its chord margin (:func:`motor_chord_margin_n`).
     Returns the margins and the pinned cells (C order).
     """
     from scipy.ndimage import binary_dilation
@@ -359,7 +360,40 @@ def grip_edge_tightening(problem, spec: DesignSpec, axes, margin_n: float = RULE
     if problem.battery is not None:
         p_max = np.where(np.isfinite(red.battery_w), red.battery_w, 0.0)
         tight.battery_w[:] = np.minimum(np.maximum(BATTERY_MARGIN_REL * p_max, BATTERY_MARGIN_W), p_max)
+    speed_shape = tuple(a.values.size if k == 1 else 1 for k, a in enumerate(axes))
+    for info in unit_infos(problem):
+        m_v = motor_chord_margin_n(problem, info, axes[1].values / KMH_PER_MPS)
+        tight.cap_n[info.index] += np.broadcast_to(m_v.reshape(speed_shape), shape).ravel()
     return tight, edge
+
+
+CHORD_SAMPLES = 2001  # speeds per interval at which the chord's excess over the motor envelope is evaluated
+CHORD_SLACK_N = 0.01  # added to each margin for the sampling (the excess is smooth between the samples)
+
+
+def motor_chord_margin_n(problem, info, speeds_mps) -> np.ndarray:
+    """Per speed node [m/s]: how far below a unit's regen force limit [N] the table keeps its regen.
+
+    Above the constant-power corner the envelope P/omega is convex in speed, so
+    the straight line between two nodes lies above it (by 17.6 N between 45
+    and 50 km/h on the urban car). Lowering both ends of an interval by the
+    chord's largest excess over the envelope on it (evaluated at
+    :data:`CHORD_SAMPLES` speeds, plus :data:`CHORD_SLACK_N`) puts the line
+    under the envelope; each node takes the larger of its two intervals'. The
+    envelope depends on speed alone and the table's regen at a cell is at most
+    the lowered limit, so no interpolated regen anywhere exceeds the envelope
+    (the checker confirms it). The back-off's iterated margin (1.5 times the
+    found excess plus 0.1 N) would take half as much again.
+    """
+    v = np.asarray(speeds_mps, dtype=float)
+    r = problem.powertrain.wheel_radius_m
+    t = np.linspace(0.0, 1.0, CHORD_SAMPLES)
+    vs = v[:-1, None] + (v[1:] - v[:-1])[:, None] * t[None, :]
+    lim = ptm.unit_regen_force_limit_n(info.unit, vs, r)
+    chord = lim[:, :1] + (lim[:, -1:] - lim[:, :1]) * t[None, :]
+    excess = np.maximum((chord - lim).max(axis=1), 0.0)
+    excess = np.where(excess > 0, excess + CHORD_SLACK_N, 0.0)
+    return np.maximum(np.concatenate([[0.0], excess]), np.concatenate([excess, [0.0]]))
 
 
 # The axes each rule's limit depends on. A margin a violation calls for is applied to every cell that shares the
@@ -392,6 +426,28 @@ def _spread_margin(axes, x, add, rule) -> np.ndarray:
         np.maximum.at(red, sel, add)
     full = red.reshape(tuple(shape[k] if k in dep else 1 for k in range(len(shape))))
     return np.broadcast_to(full, shape).ravel()
+
+
+def _battery_cure_weight(problem, axes, soc) -> np.ndarray:
+    """Share of a point's interpolation weight in SoC on nodes where the battery accepts any power.
+
+    Where the charge limit is zero at a node (the top of the regen taper) the
+    cells there hold no regen and no margin lowers them: a margin m at the other
+    node lowers the interpolated power by only its weight times m, so the cure
+    is divided by that weight (at least 0.2). Without it the back-off crept
+    toward the taper's top by a few percent of the need per round (urban_fwd
+    with the fade cap lifted: 17 N left after 30 rounds at SoC 0.7987).
+    """
+    from blendopt.physics import battery as bat
+
+    nodes = axes[2].values
+    if problem.battery is None:
+        return np.ones(np.shape(soc))
+    accepts = bat.max_charge_power_w(problem.battery, nodes) > 0
+    x = np.clip(soc, nodes[0], nodes[-1])
+    j = np.clip(np.searchsorted(nodes, x, side="right") - 1, 0, nodes.size - 2)
+    w = (x - nodes[j]) / (nodes[j + 1] - nodes[j])
+    return np.maximum((1 - w) * accepts[j] + w * accepts[j + 1], 0.2)
 
 
 def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points: int, nlp=None, solver="auto",
@@ -448,6 +504,7 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
             add = 1.5 * amt[hit] + 0.1
             if cure == "battery":
                 add = add * np.maximum(res.speed_mps[bad][hit], 1.0)  # N at the point's speed -> W
+                add = add / _battery_cure_weight(problem, axes, res.soc[bad][hit])
             margin = _spread_margin(axes, x[hit], add, rule)
             if cure == "hi":
                 tight.hi_n[:] += margin
