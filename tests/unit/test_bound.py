@@ -571,3 +571,62 @@ def test_no_optimal_table_exceeds_the_bound(tmp_path, parent):
             limit = bound.cycle_bound(problem, cycle, arch, stability=stability).recoverable_energy_kwh
             assert not run.trace.ece_flag.any(), (arch, cycle)
             assert run.kpis.regen_energy_kwh <= limit * (1 + REL_TOL), (arch, cycle, run.kpis.regen_energy_kwh, limit)
+
+
+# ---------------------------------------------------------------------------
+# the bound against the per-point NLP where both apply (issue 10, item 9)
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("v0_kmh, decel_g, binding", [(60.0, 0.08, "demand"), (120.0, 0.3, "motor"),
+                                                      (80.0, 0.4, "motor"), (120.0, 0.2, "ece")])
+def test_single_step_bound_equals_the_nlp_in_the_convex_case(problems, v0_kmh, decel_g, binding):
+    """Constant efficiency eta, no battery, no fade, fade cap lifted: on one braking step the stored power is
+    eta_t eta v R for front regen R, linear, so both the cycle bound (an LP over the step) and the per-point NLP
+    (CasADi/IPOPT, started from no regen) put R at its smallest active bound. At the chosen points that bound is
+    the demand (0.08 g: below every R13H range, front alone within grip) or the motor envelope (its force below
+    the rules' front ceiling, checked here), the same in both formulations, so both equal the hand value
+    eta_t eta v R* dt. Tolerances: Clarabel's 1e-7 relative (REL_TOL) for the bound; IPOPT's constraint tolerance
+    (1e-8 in kN) gives R to 1e-5 N, so 1e-6 relative for the NLP.
+
+    Where R13H's minimum-rate ceiling binds (120 km/h, 0.2 g) the two differ by design: the tables (and their NLP)
+    keep the rule at both load conventions (the brakes' braking rate and the car's deceleration with the road
+    loads), the bound in the regulation's frame only, a superset; there the NLP takes the intersection's
+    ceiling and stays below the bound."""
+    from blendopt.design.nlp import PointNLP
+    from blendopt.design.reduce import DesignSpec, reduce_points
+
+    pb = convex_variant(problems["urban_fwd"])
+    pb = dataclasses.replace(pb, design=dataclasses.replace(pb.design, series_fade_cap=False))
+    settings = dataclasses.replace(pb.simulation, auxiliary_power_w=0.0)
+    cyc = one_step(v0_kmh, decel_g)
+    res = bound.cycle_bound(pb, cyc, "series", fade_cap_n=None, settings=settings)
+    (step,) = np.nonzero(res.brake_force_n > 0)[0]
+    v, demand, dt = float(res.speed_mps[step]), float(res.brake_force_n[step]), float(res.dt_s[step])
+    (unit,) = pb.powertrain.units
+    cap = float(ptm.unit_regen_force_limit_n(unit, v, pb.powertrain.wheel_radius_m))
+    model = VehicleModel.from_problem(pb)
+    z = (demand + float(model.road_load_n(v))) / model.weight_n  # the flat-road deceleration of this demand
+    spec = DesignSpec.from_problem(pb, "series")
+    red = reduce_points(pb, spec, z, v, 0.5, settings.road_grip)
+    ceiling = float(red.f1_hi_n[0])
+    r_star = {"demand": demand, "motor": cap, "ece": ceiling}[binding]
+    if binding == "demand":
+        assert r_star == pytest.approx(ceiling, rel=1e-9)
+    elif binding == "motor":
+        assert cap < ceiling - 50.0
+    else:
+        assert ceiling < min(cap, demand) - 50.0
+    per_n = unit.transmission_efficiency * 0.9 * v * dt / 3.6e6  # kWh per newton of front regen
+    nlp = PointNLP(pb, spec)
+    p = nlp.params(z, v, 0.5, settings.road_grip)
+    sol = nlp.solve(p, np.array([0.6 * demand, 0.4 * demand, 0.0]))
+    assert sol.success and nlp.violation_n(p, sol.x_n) <= 1e-4
+    assert sol.x_n[2] == pytest.approx(r_star, abs=1e-3)
+    assert sol.stored_w * dt / 3.6e6 == pytest.approx(per_n * r_star, rel=1e-6)
+    if binding == "ece":
+        assert sol.stored_w * dt / 3.6e6 < res.recoverable_energy_kwh
+        assert res.recoverable_energy_kwh <= per_n * min(cap, demand) * (1 + REL_TOL)
+        return
+    assert res.recoverable_energy_kwh == pytest.approx(per_n * r_star, rel=REL_TOL)
+    assert sol.stored_w * dt / 3.6e6 == pytest.approx(res.recoverable_energy_kwh, rel=2e-6)
