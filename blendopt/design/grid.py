@@ -566,7 +566,8 @@ def _tightening_meta(tight: Tightening) -> dict:
 
 
 def design_table(problem, architecture: str, kind: str = "grid", *, solver: str = "auto", backoff: bool | None = None,
-                 check_points: int | None = None, progress=None, **spec_overrides) -> LookupTable:
+                 check_points: int | None = None, progress=None, smoothing_w_per_n2: float = 0.0,
+                 **spec_overrides) -> LookupTable:
     """Design, certify and check the optimal table of ``problem`` for an architecture.
 
     Parameters
@@ -584,6 +585,9 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
         Random off-grid points of the checker (default: ``[design] check_points``).
     progress : callable, optional
         ``progress(k)`` as NLP points are solved.
+    smoothing_w_per_n2 : float
+        Drivability smoothing weight [W/N^2] (series only; 0: none): the certified table's regen
+        surfaces are smoothed afterwards by :func:`blendopt.design.smooth.smooth_table`.
     **spec_overrides
         Fields of :class:`~blendopt.design.reduce.DesignSpec` (``stability_margin``, ``series_fade_cap``...).
 
@@ -622,4 +626,8 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
     final = check_table(problem, table, check_points, seed=FINAL_SEED)
     table.meta["check"] = {**final.summary(), "seed": FINAL_SEED, "includes": "every cell, every box centre, random points"}
     table.meta["certification"] = table.certification(spec.gap_tol_w, spec.gap_tol_rel)
+    if smoothing_w_per_n2:
+        from blendopt.design.smooth import smooth_table
+
+        table = smooth_table(problem, table, smoothing_w_per_n2, check_points)
     return table
