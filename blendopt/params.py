@@ -658,6 +658,21 @@ class AccelPedalParams:
 
 
 @dataclass(**_PARAM)
+class OptimalStrategyParams:
+    """The ``optimal`` strategy of a car with in-wheel motors (issue 12, ``[strategies.optimal]``).
+
+    ``architecture``: the designed table it runs (``parallel``: friction on the
+    hydraulic K_b line, regen on top; ``series``: brake-by-wire).
+    ``corner_grip``: query the table at the grip the friction ellipse leaves each
+    axle beside the lateral force it carries in a corner (thesis section 1.6.3),
+    where the cycle records a lateral acceleration; false ignores it.
+    """
+
+    architecture: str
+    corner_grip: bool
+
+
+@dataclass(**_PARAM)
 class BrakePedalParams:
     """Brake-pedal regeneration through the pedal-rod strain gauge, on top of the accelerator
     strategy (thesis sections 5.2.2, 5.4.2, 5.5; Figs. 5.5, 5.16-5.19).

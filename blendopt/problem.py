@@ -44,6 +44,7 @@ from blendopt.params import (
     LoadState,
     Motor,
     OcvCurve,
+    OptimalStrategyParams,
     ParallelParams,
     Powertrain,
     Problem,
@@ -455,10 +456,13 @@ _STRATEGY_PARAMS: dict[str, type] = {
 
 
 def _strategies(t: Table, resolved: dict) -> dict[str, Any]:
-    t.expect(tuple(_STRATEGY_PARAMS) + tuple(PEDAL_STRATEGIES))
+    t.expect(tuple(_STRATEGY_PARAMS) + tuple(PEDAL_STRATEGIES) + ("optimal",))
     result: dict[str, Any] = {}
     for name in t.data:
         if name in PEDAL_STRATEGIES:
+            continue
+        if name == "optimal":
+            result[name] = _optimal_strategy(t.table(name), resolved)
             continue
         sub = t.table(name)
         cls = _STRATEGY_PARAMS[name]
@@ -522,6 +526,16 @@ def _pedal_strategies(t: Table, resolved: dict) -> dict[str, Any]:
                                     accelerator=out[accel], pedal_force_n=tuple(f * KGF_N for f in force),
                                     regen_decel_g=decel)
     return out
+
+
+def _optimal_strategy(t: Table, resolved: dict) -> OptimalStrategyParams:
+    """``[strategies.optimal]``: the table-driven strategy of a car with in-wheel motors (issue 12)."""
+    t.expect(("architecture", "corner_grip"))
+    arch = t.string("architecture", choices=("parallel", "series"))
+    corner = _boolean(t, "corner_grip")
+    resolved.update(t.resolved)
+    resolved[t.key("architecture")] = {"value": arch, "unit": ""}
+    return OptimalStrategyParams(architecture=arch, corner_grip=corner)
 
 
 def _lapsim(t: Table, resolved: dict) -> LapSimParams:

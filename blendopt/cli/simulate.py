@@ -30,7 +30,7 @@ def resolve_strategies(problem, requested: list[str] | None) -> list[str]:
 
 def _built_strategies(problem, names: list[str], lut: str | None) -> dict:
     """The table-driven strategies among ``names``, built once with their table (``--lut`` or the cache)."""
-    from blendopt.strategies import NEEDS_TABLE, make_strategy
+    from blendopt.strategies import NEEDS_TABLE, make_strategy, table_architecture
 
     wanted = [n for n in names if n in NEEDS_TABLE]
     if lut is not None and not wanted:
@@ -42,13 +42,13 @@ def _built_strategies(problem, names: list[str], lut: str | None) -> dict:
 
         table = LookupTable.from_json(lut)
         arch = table.meta.get("architecture")
-        if len(wanted) > 1 or NEEDS_TABLE[wanted[0]] != arch:
+        if len(wanted) > 1 or table_architecture(problem, wanted[0]) != arch:
             raise BlendoptError(f"--lut: {lut} is a {arch} table; expected --strategy optimal_{arch} alone")
     for name in wanted:
         if table is None:
             from blendopt.design.cache import cached_table
 
-            t = cached_table(problem, NEEDS_TABLE[name])
+            t = cached_table(problem, table_architecture(problem, name))
         else:
             t = table
         out[name] = make_strategy(name, problem, table=t)

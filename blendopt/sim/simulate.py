@@ -67,7 +67,7 @@ def _regen_dc_w(pt, front_n, rear_n, v):
 
 
 def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, settings: SimulationParams,
-                    reference_speed_mps=None) -> Trace:
+                    reference_speed_mps=None, lateral_mps2=None) -> Trace:
     """Forces, powers, battery and flags for a given speed trace (both modes end here).
 
     The brakes get the force the motion needs, F = -(m a + road loads) where that
@@ -78,6 +78,8 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     it sets the charge limit (which may scale the regen capacity, so the strategy is
     re-split there) and the discharge limit (traction beyond it is unmet, and no
     discharge at all below the window's bottom), so SoC stays inside its window.
+    ``lateral_mps2`` (per sample, a lap simulation's) reaches strategies that take
+    the friction ellipse into account (``corner_aware``, the SC19's ``optimal``).
     """
     model = strategy.model
     t = np.asarray(time_s, dtype=float)
@@ -112,7 +114,11 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         motor_cap = cap.motor_limits_n(vb)
     else:
         motor_cap = cap(vb, np.full(vb.shape, settings.initial_soc))
-    split0 = strategy.split_force(db, vb, settings.initial_soc, mu, gb, capacity=motor_cap)
+    corner = {}
+    if lateral_mps2 is not None and getattr(strategy, "corner_aware", False):
+        ay_s = np.asarray(lateral_mps2, dtype=float)
+        corner = {"lateral_mps2": (0.5 * (ay_s[1:] + ay_s[:-1]))[idx]}
+    split0 = strategy.split_force(db, vb, settings.initial_soc, mu, gb, capacity=motor_cap, **corner)
     forces0 = [np.asarray(x, dtype=float) for x in (split0.friction_front_n, split0.friction_rear_n,
                                                      split0.regen_front_n, split0.regen_rear_n)]
     p_regen0 = _regen_dc_w(pt, forces0[2], forces0[3], vb)
@@ -153,7 +159,8 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
             """Re-split braking points ``j`` (positions in ``idx``) at SoC ``s`` [-] with the battery-scaled capacity."""
             p_ch = bat.max_charge_power_w(battery, s)
             scaled = cap.scale_to_battery(motor_cap[0][j], motor_cap[1][j], vb[j], p_ch)
-            sp = strategy.split_force(db[j], vb[j], s, mu, gb[j], capacity=scaled)
+            sp = strategy.split_force(db[j], vb[j], s, mu, gb[j], capacity=scaled,
+                                      **({"lateral_mps2": corner["lateral_mps2"][j]} if corner else {}))
             for f, new in zip(forces, (sp.friction_front_n, sp.friction_rear_n, sp.regen_front_n,
                                        sp.regen_rear_n), strict=True):
                 f[j] = new
@@ -411,10 +418,14 @@ def simulate(problem, strategy: str | Strategy, cycle: str | Cycle, mode: str = 
     if isinstance(strategy, str):
         strategy = make_strategy(strategy, problem)
     if mode == "backward":
-        trace = evaluate_motion(problem, strategy, cycle.time_s, cycle.speed_mps, cycle.grade(), settings)
+        trace = evaluate_motion(problem, strategy, cycle.time_s, cycle.speed_mps, cycle.grade(), settings,
+                                lateral_mps2=cycle.lateral_accel_mps2)
     else:
         t, v, vref, trace = forward_motion(problem, strategy, cycle, settings)
         if trace is None:
-            grade = cycle.resampled(settings.forward_step_s).grade()
-            trace = evaluate_motion(problem, strategy, t, v, grade, settings, reference_speed_mps=vref)
+            resampled = cycle.resampled(settings.forward_step_s)
+            grade = resampled.grade()
+            ay = resampled.lateral_accel_mps2
+            trace = evaluate_motion(problem, strategy, t, v, grade, settings, reference_speed_mps=vref,
+                                    lateral_mps2=ay if ay is not None and np.size(ay) == np.size(t) else None)
     return SimResult(strategy=strategy.name, cycle=cycle.name, mode=mode, trace=trace, kpis=kpis(trace, cycle.name))

@@ -20,7 +20,13 @@ from blendopt.strategies.base import (
     enforce_grip,
     unlimited_capacity,
 )
-from blendopt.strategies.optimal import OptimalParallel, OptimalSeries, OptimalTable, table_for
+from blendopt.strategies.optimal import (
+    OptimalInWheel,
+    OptimalParallel,
+    OptimalSeries,
+    OptimalTable,
+    table_for,
+)
 from blendopt.strategies.parallel import BasicParallel, FrictionOnly, ReferenceParallel
 from blendopt.strategies.pedal import AcceleratorPedal, Brake0p6g, Brake0p8g
 from blendopt.strategies.series import SeriesFwd, SeriesIdeal, SeriesMaxRegen
@@ -36,6 +42,19 @@ NEEDS_PARAMS = {"parallel", "parallel_basic", "series_fwd"}
 # that define their [strategies.NAME] tables
 STRATEGIES.update({cls.name: cls for cls in (AcceleratorPedal, Brake0p6g, Brake0p8g)})
 NEEDS_PARAMS |= {"accel_pedal", "brake_0p6g", "brake_0p8g"}
+# ... and its certified four-motor table (``[strategies.optimal]`` names the architecture): a problem that defines
+# it asks for it, so "all" includes it (the table is designed, or read from the cache, on first use)
+STRATEGIES[OptimalInWheel.name] = OptimalInWheel
+NEEDS_PARAMS.add(OptimalInWheel.name)
+ASKED_TABLES = {OptimalInWheel.name}
+NEEDS_TABLE[OptimalInWheel.name] = "parallel"  # the default; table_architecture() reads the problem's choice
+
+
+def table_architecture(problem, name: str) -> str:
+    """The architecture of the table a table-driven strategy runs for ``problem``."""
+    if name in ASKED_TABLES and name in problem.strategies:
+        return problem.strategies[name].architecture
+    return NEEDS_TABLE[name]
 VIEWS = ("limits", "design")
 
 
@@ -53,7 +72,7 @@ def strategy_names(problem=None, tables: bool = False) -> list[str]:
         ``optimal_parallel``), which need a designed table; left out by default
         so that "all" never designs a table unasked.
     """
-    names = [n for n in STRATEGIES if tables or n not in NEEDS_TABLE]
+    names = [n for n in STRATEGIES if tables or n not in NEEDS_TABLE or (problem is not None and n in ASKED_TABLES)]
     if problem is None:
         return names
     return [n for n in names if (n not in NEEDS_PARAMS or n in problem.strategies)
@@ -120,12 +139,13 @@ def make_strategy(name: str, problem, capacity: RegenCapacity | None = None, loa
             raise BlendoptError(f"{problem.source_file}: powertrain: missing (the {name} strategy needs it)")
         kwargs["powertrain"] = problem.powertrain
     if name in NEEDS_TABLE:
-        kwargs["table"] = table_for(problem, NEEDS_TABLE[name], table)
+        kwargs["table"] = table_for(problem, table_architecture(problem, name), table)
     return cls(model, problem.brakes, capacity, driven_axles=driven, regulation=problem.regulation, **kwargs)
 
 
 __all__ = [
     "STRATEGIES",
+    "OptimalInWheel",
     "OptimalTable",
     "BrakeSplit",
     "DesignCapacity",
@@ -134,6 +154,7 @@ __all__ = [
     "Strategy",
     "enforce_grip",
     "make_strategy",
+    "table_architecture",
     "strategy_names",
     "unlimited_capacity",
 ]

@@ -181,3 +181,83 @@ class OptimalParallel(OptimalTable):
     name = "optimal_parallel"
     architecture = "parallel"
     description = "certified optimal table, parallel (friction on the K_b line)"
+
+
+
+def ellipse_room_n(model, mu, lateral_mps2, decel_mps2, speed_mps, grade_rad=0.0):
+    """(front, rear) longitudinal force [N] the friction ellipse leaves each axle in a corner (section 1.6.3).
+
+    In steady cornering the axles carry the lateral force m a_y in inverse
+    proportion to their distance from the CG (F_y1 = m a_y b/l, F_y2 = m a_y a/l);
+    an axle with normal load F_z may then brake with at most
+    sqrt((mu F_z)^2 - F_y^2) (0 where the lateral force alone saturates it).
+    """
+    ay = np.abs(np.asarray(lateral_mps2, dtype=float))
+    fz1, fz2 = model.axle_loads_n(decel_mps2, speed_mps, grade_rad)
+    m = model.mass_kg
+    out = []
+    for fy, fz in ((m * ay * model.b_m / model.l_m, fz1), (m * ay * model.a_m / model.l_m, fz2)):
+        cap = np.asarray(mu, dtype=float) * np.maximum(fz, 0.0)
+        out.append(np.sqrt(np.maximum(cap * cap - fy * fy, 0.0)))
+    return out[0], out[1]
+
+
+class OptimalInWheel(OptimalTable):
+    """``optimal``: the certified table of a car with in-wheel motors (the SC19, issue 12).
+
+    The table gives regen per axle; each axle's pair of motors shares it equally
+    (left/right symmetric: unequal brake forces left and right would yaw the car
+    in straight braking; :mod:`blendopt.design.multi` certifies the four-motor
+    allocation under that symmetry). With ``corner_grip`` and a cycle that
+    records lateral acceleration, an axle whose longitudinal force would leave
+    the friction ellipse beside the lateral force it carries
+    (:func:`ellipse_room_n`) gives up regen until it fits (parallel tables: the
+    regen given up goes to the friction line, so the axle sheds 1 - its
+    friction share of it); where no regen is left, and in series tables, the
+    ABS/EBD layer takes over as for every strategy.
+    """
+
+    name = "optimal"
+    description = "certified optimal table, four in-wheel motors"
+
+    def __init__(self, model, brakes, capacity=None, driven_axles=("front",), regulation=None, table=None,
+                 params=None):
+        self.architecture = params.architecture if params is not None else "parallel"
+        super().__init__(model, brakes, capacity, driven_axles, regulation, table)
+        self.corner_aware = bool(params.corner_grip) if params is not None else False
+
+    def split_force(self, demand_n, speed_mps=0.0, soc=0.5, mu=1.0, grade_rad=0.0, capacity=None,
+                    lateral_mps2=None) -> BrakeSplit:
+        """As :meth:`Strategy.split_force`; with ``lateral_mps2`` [m/s^2] per point, regen yields to the ellipse."""
+        base = super().split_force(demand_n, speed_mps, soc, mu, grade_rad, capacity)
+        if lateral_mps2 is None or not self.corner_aware:
+            return base
+        demand = np.asarray(demand_n, dtype=float)
+        v = np.asarray(speed_mps, dtype=float)
+        decel = (demand + self.model.road_load_n(v, grade_rad)) / self.model.mass_kg
+        room_f, room_r = ellipse_room_n(self.model, mu, lateral_mps2, decel, v, grade_rad)
+        ff, fr = np.array(base.friction_front_n, float), np.array(base.friction_rear_n, float)
+        rf, rr = np.array(base.regen_front_n, float), np.array(base.regen_rear_n, float)
+        phi = self.brakes.front_share if self.architecture == "parallel" else None
+        for _ in range(2):  # the front's shed regen loads the rear's friction a little (parallel): twice suffices
+            for axle in ("front", "rear"):
+                fx = ff + rf if axle == "front" else fr + rr
+                room = room_f if axle == "front" else room_r
+                regen = rf if axle == "front" else rr
+                keep = 1.0 - (phi if axle == "front" else 1.0 - phi) if phi is not None else 0.0
+                if keep <= 0:  # series: the axle's own friction would take it back; the ABS layer acts
+                    continue
+                cut = np.minimum(regen, np.maximum(fx - room, 0.0) / keep)
+                if not np.any(cut > 0):
+                    continue
+                if axle == "front":
+                    rf = rf - cut
+                else:
+                    rr = rr - cut
+                ff, fr = ff + phi * cut, fr + (1.0 - phi) * cut
+        out = enforce_grip(self.model, BrakeSplit(ff, fr, rf, rr), np.broadcast_to(demand, ff.shape), mu, v,
+                           grade_rad)
+        if base.grip_limited is not None and out.grip_limited is not None:
+            out = BrakeSplit(out.friction_front_n, out.friction_rear_n, out.regen_front_n, out.regen_rear_n,
+                             np.asarray(out.grip_limited, bool) | np.asarray(base.grip_limited, bool), out.unmet_n)
+        return out
