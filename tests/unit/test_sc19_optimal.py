@@ -1,0 +1,142 @@
+"""The SC19's ``optimal`` strategy (issue 12, items 3-4): the certified four-motor table and corners.
+
+Checks against hand calculations (wheel torques through the 14.5:1 reduction, the friction ellipse per axle,
+the battery's charge limit where it binds) and against an independent dense search over the front share; the
+table is designed on a coarse grid to keep the file within seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import blendopt
+from blendopt.design import multi
+from blendopt.design.certify import certify_table, table_stored_power_w
+from blendopt.design.grid import design_table
+from blendopt.physics import battery as bat
+from blendopt.problem import load_problem
+from blendopt.strategies import make_strategy, strategy_names
+from blendopt.strategies.optimal import OptimalInWheel, ellipse_room_n
+
+PROBLEMS = Path(blendopt.__file__).resolve().parent / "data" / "problems"
+M, G, WB, A_CG, H = 253.0, 9.81, 1.525, 0.838, 0.295   # Table 5.1
+B_CG = WB - A_CG
+I_GEAR, R_WHEEL, ETA_T = 14.5, 0.2356, 0.97            # Table 5.2, sc19.toml
+RHO, CZ_S = 1.2, 2.72
+
+COARSE = """
+[problem]
+name = "coarse_sc19"
+extends = "{parent}"
+[design]
+decel_step_g = 0.3
+decel_max_g = 1.8
+speed_kmh = [0.0, 20.0, 50.0, 90.0]
+soc = [0.5, 0.95]
+mu = [1.0, 1.5]
+check_points = 500
+"""
+
+
+@pytest.fixture(scope="module")
+def coarse(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sc19") / "coarse_sc19.toml"
+    path.write_text(COARSE.format(parent=(PROBLEMS / "sc19.toml").as_posix()))
+    return load_problem(str(path))
+
+
+@pytest.fixture(scope="module")
+def table(coarse):
+    return design_table(coarse, coarse.strategies["optimal"].architecture)
+
+
+def test_optimal_is_listed_for_the_sc19_only(sc19, urban):
+    assert "optimal" in strategy_names(sc19)           # "all" includes it: sc19.toml defines [strategies.optimal]
+    assert "optimal" not in strategy_names(urban)
+    assert sc19.strategies["optimal"].architecture == "parallel"   # balance bar, no brake-by-wire (section 5.2)
+
+
+def test_wheel_torques_share_each_axle_equally(sc19):
+    t = multi.wheel_torques_nm(sc19, np.array([1000.0]), np.array([500.0]))
+    # 1000 N at the front tyres, two motors: 500 N x 0.2356 m x 0.97 / 14.5 = 7.880 N m each, generating
+    assert float(t["front_left"][0]) == pytest.approx(-500.0 * R_WHEEL * ETA_T / I_GEAR, rel=1e-12)
+    assert float(t["front_right"][0]) == float(t["front_left"][0])
+    assert float(t["rear_left"][0]) == pytest.approx(-250.0 * R_WHEEL * ETA_T / I_GEAR, rel=1e-12)
+
+
+def test_table_is_certified_cell_by_cell(coarse, table):
+    cert = table.meta["certification"]
+    assert cert["feasible"] > 0 and cert["certified"] == cert["feasible"]
+    again = certify_table(coarse, table)
+    assert again.ok and again.summary()["certified"] == cert["certified"]
+
+
+def test_dense_front_share_search_never_beats_the_table_nor_its_bound(coarse, table):
+    res = multi.cross_check(coarse, table, sample=60, shares=41, totals=81)
+    assert res["cells"] > 20
+    assert res["search_beats_table"] == 0
+    assert res["search_above_bound"] == 0
+
+
+def test_battery_charge_limit_binds_in_hard_braking(coarse, table):
+    # 0.6 g at 83.6 km/h (the motors' corner, a node) asks the brakes for 1,489 N less 360 N of road load (drag
+    # 310 N, rolling 50 N): 1,130 N x 23.2 m/s = 26 kW; the pack takes 20.4 kW at 50 % SoC (40 A through 132 cells
+    # at their OCV + R I): the table regenerates exactly up to that limit less its margin, friction does the rest
+    def node(k, x):
+        return int(np.argmin(np.abs(table.axes[k].values - x)))
+
+    idx = (node(0, 0.6), node(1, 83.56), node(2, 0.5), node(3, 1.5))
+    assert table.axes[0].values[idx[0]] == pytest.approx(0.6) and table.axes[1].values[idx[1]] == pytest.approx(83.5626)
+    vals = table.values[idx]
+    rf, rr = vals[table.output_index("regen_front_n")], vals[table.output_index("regen_rear_n")]
+    v = float(table.axes[1].values[idx[1]]) / 3.6
+    stored = float(table_stored_power_w(coarse, np.array([rf]), np.array([rr]), v, 0.5)[0])
+    p_max = float(bat.max_charge_power_w(coarse.battery, 0.5))
+    p_table = p_max - max(0.01 * p_max, 150.0)                # grid.BATTERY_MARGIN_REL / _W
+    e = float(bat.ocv_v(coarse.battery, 0.5))
+    stored_limit = e * float(bat.current_for_power_a(coarse.battery, 0.5, -p_table)) * -1.0
+    assert stored == pytest.approx(stored_limit, rel=1e-6)
+    assert vals[table.output_index("friction_front_n")] + vals[table.output_index("friction_rear_n")] > 100.0
+
+
+def test_ellipse_room_hand_calculation(sc19):
+    model = make_strategy("brake_0p8g", sc19).model
+    v, d, ay = 15.0, 6.0, 9.0
+    down = 0.5 * RHO * CZ_S * v * v / 2
+    fz1 = (M * G * B_CG + M * d * H) / WB + down
+    fz2 = (M * G * A_CG - M * d * H) / WB + down
+    fy1, fy2 = M * ay * B_CG / WB, M * ay * A_CG / WB
+    rf, rr = ellipse_room_n(model, 1.5, np.array([ay]), np.array([d]), np.array([v]))
+    assert float(rf[0]) == pytest.approx(math.sqrt((1.5 * fz1) ** 2 - fy1 ** 2), rel=1e-9)
+    assert float(rr[0]) == pytest.approx(math.sqrt((1.5 * fz2) ** 2 - fy2 ** 2), rel=1e-9)
+
+
+def test_corner_grip_cuts_regen_to_the_ellipse(coarse, table):
+    s = make_strategy("optimal", coarse, table=table)
+    assert isinstance(s, OptimalInWheel) and s.corner_aware
+    demand, v, soc, mu = np.array([1500.0]), np.array([15.0]), 0.5, 1.5
+    straight = s.split_force(demand, v, soc, mu)
+    same = s.split_force(demand, v, soc, mu, lateral_mps2=np.array([0.0]))
+    assert float(same.regen_rear_n[0]) == pytest.approx(float(straight.regen_rear_n[0]), abs=1e-9)
+    # a lateral acceleration that leaves the rear axle less room than the straight-line split uses
+    decel = (demand + s.model.road_load_n(v)) / s.model.mass_kg
+    fx2 = float(straight.friction_rear_n[0] + straight.regen_rear_n[0])
+    assert float(straight.regen_rear_n[0]) > 100.0
+    lo, hi = 0.0, 30.0
+    for _ in range(60):  # the lateral acceleration at which the rear's room equals fx2 less 60 N
+        mid = 0.5 * (lo + hi)
+        room = float(ellipse_room_n(s.model, mu, np.array([mid]), decel, v)[1][0])
+        lo, hi = (mid, hi) if room > fx2 - 60.0 else (lo, mid)
+    ay = np.array([hi])
+    bent = s.split_force(demand, v, soc, mu, lateral_mps2=ay)
+    room_f, room_r = ellipse_room_n(s.model, mu, ay, decel, v)
+    assert float(bent.friction_rear_n[0] + bent.regen_rear_n[0]) <= float(room_r[0]) + 1e-6
+    assert float(bent.friction_front_n[0] + bent.regen_front_n[0]) <= float(room_f[0]) + 1e-6
+    total = bent.friction_front_n + bent.friction_rear_n + bent.regen_front_n + bent.regen_rear_n
+    assert float(total[0]) == pytest.approx(1500.0, rel=1e-12)
+    # the rear sheds 60 N / (1 - 0.3) of regen, its friction takes 30 % of that back: 85.7 N less regen
+    assert float(straight.regen_rear_n[0] - bent.regen_rear_n[0]) == pytest.approx(60.0 / 0.7, rel=1e-6)
