@@ -1,6 +1,7 @@
 """Benchmark of the optimal-table design (issue 10, item 13): one JSON line.
 
-Per problem (urban_fwd, urban_awd, series architecture, the problem's full [design] grid):
+Per problem (urban_fwd, urban_awd: series architecture; sc19: the architecture of its [strategies.optimal],
+parallel, four in-wheel motors as two left/right-symmetric pairs; the problem's full [design] grid):
 
 * ``certified_points_per_s``: grid points per second of the per-point pipeline
   (:func:`blendopt.design.grid.solve_points`, solver ``auto``): reduction, the
@@ -14,9 +15,12 @@ Per problem (urban_fwd, urban_awd, series architecture, the problem's full [desi
   ``design_table_s``: the whole ``design_table`` (grip-edge pin, back-off and
   the final check at the problem's ``check_points``), timed once.
 
+For sc19 also ``dense_search``: :func:`blendopt.design.multi.cross_check` on 300 cells of the designed table
+(an independent dense search over the front share; both counts must be 0).
+
 ``peak_memory_mb`` is the process's peak resident set (ru_maxrss).
 
-    python benchmarks/bench_design.py [--nlp-points 200] [--naive-points 20] [--no-table]
+    python benchmarks/bench_design.py [--nlp-points 200] [--naive-points 20] [--no-table] [urban_fwd urban_awd sc19]
 """
 
 from __future__ import annotations
@@ -37,7 +41,8 @@ from blendopt.problem import load_problem
 
 def bench(name: str, nlp_points: int, naive_points: int, table: bool) -> dict:
     pb = load_problem(name)
-    spec = DesignSpec.from_problem(pb, "series")
+    arch = pb.strategies["optimal"].architecture if "optimal" in pb.strategies else "series"
+    spec = DesignSpec.from_problem(pb, arch)
     axes = design_axes(pb, spec)
     z, v, s, mu = grid_points(axes, spec)
     t0 = time.perf_counter()
@@ -78,10 +83,17 @@ def bench(name: str, nlp_points: int, naive_points: int, table: bool) -> dict:
     out["nlp_speedup_vs_naive"] = out["nlp_points_per_s"] / out["naive_points_per_s"]
     if table:
         t0 = time.perf_counter()
-        tab = design_table(pb, "series", "grid")
+        tab = design_table(pb, arch, "grid")
         out["design_table_s"] = time.perf_counter() - t0
         out["check_over_1_n"] = tab.meta["check"]["over_1_n"]
         out["backoff_cost_pct"] = tab.meta.get("backoff", {}).get("stored_power_cost_pct")
+        out["table_certified"] = tab.meta["certification"]["certified"]
+        out["table_feasible"] = tab.meta["certification"]["feasible"]
+        if arch != "series" or "optimal" in pb.strategies:
+            from blendopt.design.multi import cross_check
+
+            out["dense_search"] = cross_check(pb, tab, sample=300)
+    out["architecture"] = arch
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}
 
 

@@ -96,6 +96,9 @@ class StudyResult:
         ``{stage: StageStatus}``.
     seconds : dict
         Wall time per stage [s] (printed, never written to the folder).
+    fsae : dict
+        A car with ``[strategies.optimal]`` (the SC19, :func:`fsae_stage`): braking in corners per run and
+        the four-motor cross-check of its table.
     """
 
     problem: object
@@ -109,6 +112,7 @@ class StudyResult:
     figures: dict = field(default_factory=dict)
     stages: dict = field(default_factory=dict)
     seconds: dict = field(default_factory=dict)
+    fsae: dict = field(default_factory=dict)
 
 
 # ---------------------------------------------------------------------------
@@ -155,9 +159,17 @@ class _NoProgress:
 
 def heuristic_names(problem) -> list[str]:
     """The heuristic strategies the problem defines (every strategy but the table-driven optimal ones)."""
-    from blendopt.strategies import strategy_names
+    from blendopt.strategies import NEEDS_TABLE, strategy_names
 
-    return [n for n in strategy_names(problem) if n not in OPTIMAL_STRATEGY.values()]
+    return [n for n in strategy_names(problem) if n not in OPTIMAL_STRATEGY.values() and n not in NEEDS_TABLE]
+
+
+def study_architectures(problem) -> tuple[str, ...]:
+    """The architectures whose tables a study designs: the one a problem's ``[strategies.optimal]`` names
+    (the SC19: its car has one), else both."""
+    if "optimal" in problem.strategies:
+        return (problem.strategies["optimal"].architecture,)
+    return ARCHITECTURES
 
 
 def available(stage: str) -> bool:
@@ -264,9 +276,12 @@ def design_stage(problem, architectures=ARCHITECTURES, kind: str = "grid", jobs:
 
 
 def optimal_strategy(problem, architecture: str, table):
-    """The table-driven strategy of an architecture, running ``table`` (optimal_series / optimal_parallel)."""
+    """The table-driven strategy of an architecture, running ``table`` (optimal_series / optimal_parallel;
+    ``optimal`` where the problem defines ``[strategies.optimal]`` for that architecture)."""
     from blendopt.strategies import make_strategy
 
+    if "optimal" in problem.strategies and problem.strategies["optimal"].architecture == architecture:
+        return make_strategy("optimal", problem, table=table)
     return make_strategy(OPTIMAL_STRATEGY[architecture], problem, table=table)
 
 
@@ -304,9 +319,60 @@ def simulate_stage(problem, cycles, strategies=None, tables=None, step=None) -> 
     return runs
 
 
+def fsae_stage(problem, cycles, runs, tables) -> dict:
+    """Braking in corners and the four-motor checks of a car with ``[strategies.optimal]`` (issue 12).
+
+    Per run on a cycle that records lateral acceleration: the friction-ellipse
+    violations per axle (:func:`blendopt.sim.corners.corner_braking_summary`);
+    the ``optimal`` strategy once more with the lateral acceleration ignored
+    (``corner_grip`` off), to show what the ellipse costs and what ignoring it
+    would break. Per table: the dense front-share search against the table and
+    its certificate (:func:`blendopt.design.multi.cross_check`) and what
+    unequal left/right torques could add at most (not used: yaw moment).
+    """
+    import numpy as np
+
+    from blendopt.design import multi
+    from blendopt.sim import corners
+    from blendopt.sim.simulate import simulate
+
+    out: dict = {"corners": {}, "four_motor": {}}
+    for c in cycles:
+        if c.lateral_accel_mps2 is None:
+            continue
+        ay = corners.interval_lateral_mps2(c)
+        rows = {}
+        for r in runs:
+            if r.cycle == c.name:
+                rows[r.strategy] = corners.corner_braking_summary(problem, r.trace, ay)
+        for arch, t in tables.items():
+            s = optimal_strategy(problem, arch, t)
+            if getattr(s, "corner_aware", False):
+                s.corner_aware = False
+                r = simulate(problem, s, c)
+                rows["optimal_ignoring_corners"] = corners.corner_braking_summary(problem, r.trace, ay)
+                rows["optimal_ignoring_corners"]["braking_efficiency_pct"] = r.kpis.braking_efficiency_pct
+        out["corners"][c.name] = rows
+    speeds = np.array([2.5, 5.0, 10.0, 15.0, 20.0, 25.0])
+    for arch, t in tables.items():
+        out["four_motor"][arch] = {"dense_search": multi.cross_check(problem, t, sample=300),
+                                   "symmetry_gain_w": dict(zip([f"{v:g} m/s" for v in speeds],
+                                                               multi.symmetry_gain_w(problem, speeds).tolist(),
+                                                               strict=True))}
+    return out
+
+
 # the bounds of a study: name -> (architecture, fade cap). 'problem' is the problem's force-fade cap
 # (blendopt.design.bound.default_fade_cap_n), None lifts it: the series heuristics have no fade cap.
 BOUND_CASES = {"series": ("series", "problem"), "series_no_cap": ("series", None), "parallel": ("parallel", "problem")}
+
+
+def study_bound_cases(problem) -> tuple[str, ...]:
+    """The bound cases of a study: for a problem with one architecture (``[strategies.optimal]``), the bound of
+    that table's rules alone; else every case of :data:`BOUND_CASES`."""
+    if "optimal" in problem.strategies:
+        return (problem.strategies["optimal"].architecture,)
+    return tuple(BOUND_CASES)
 
 
 def bound_stage(problem, cycles, cases=tuple(BOUND_CASES), step=None) -> dict:
@@ -350,7 +416,9 @@ def bound_case_of(strategy: str, tables: dict) -> str | None:
         return "series_no_cap"
     if strategy in ("parallel", "parallel_basic", "optimal_parallel"):
         return "parallel"
-    if strategy == "optimal_series":
+    if strategy == "optimal" and "parallel" in tables:  # the SC19's table (study_architectures)
+        return "parallel"
+    if strategy in ("optimal_series", "optimal"):
         cap, found = _find(tables["series"].meta, "fade_cap_n") if "series" in tables else (None, False)
         return "series" if found and cap is not None and math.isfinite(float(cap)) else "series_no_cap"
     return None
@@ -482,8 +550,10 @@ def run_study(problem, cycles=None, strategies=None, skip=(), progress: bool = F
         if want[s] and not available(s):
             want[s] = False
             res.stages[s] = StageStatus(s, False, NOT_AVAILABLE[s])
-    total = (n + n * (len(names) + 2 * want["design"]) + 2 * want["design"] + len(BOUND_CASES) * n * want["bound"]
-             + 1)
+    archs = study_architectures(problem)
+    cases = study_bound_cases(problem)
+    total = (n + n * (len(names) + len(archs) * want["design"]) + len(archs) * want["design"]
+             + len(cases) * n * want["bound"] + 1)
     bar = _Progress(progress, total) if progress else _NoProgress()
     clock = time.perf_counter
     try:
@@ -496,7 +566,7 @@ def run_study(problem, cycles=None, strategies=None, skip=(), progress: bool = F
         if want["design"]:
             t0 = clock()
             bar.stage("optimal tables")
-            res.tables = design_stage(problem, ARCHITECTURES, jobs=jobs, step=bar.step)
+            res.tables = design_stage(problem, archs, jobs=jobs, step=bar.step)
             res.stages["design"] = StageStatus("design", True, "grid tables: " + ", ".join(res.tables))
             res.seconds["design"] = clock() - t0
         elif "design" not in res.stages:
@@ -509,12 +579,17 @@ def run_study(problem, cycles=None, strategies=None, skip=(), progress: bool = F
         if want["bound"]:
             t0 = clock()
             bar.stage("cycle bounds")
-            res.bounds = bound_stage(problem, res.cycles, step=bar.step)
+            res.bounds = bound_stage(problem, res.cycles, cases, step=bar.step)
             res.stages["bound"] = StageStatus("bound", True, f"{len(res.bounds)} bounds (cvxpy + Clarabel): "
-                                              + ", ".join(BOUND_CASES) + " per cycle")
+                                              + ", ".join(cases) + " per cycle")
             res.seconds["bound"] = clock() - t0
         elif "bound" not in res.stages:
             res.stages["bound"] = StageStatus("bound", False, "not run: skipped (--skip bound)")
+        if "optimal" in problem.strategies:
+            t0 = clock()
+            bar.stage("corners, four motors")
+            res.fsae = fsae_stage(problem, res.cycles, res.runs, res.tables)
+            res.seconds["fsae"] = clock() - t0
         if "export" in skip:
             res.stages["export"] = StageStatus("export", False, "not run: skipped (--skip export)")
         elif not res.tables:
@@ -598,6 +673,8 @@ def study_document(res: StudyResult) -> dict:
                           "certification": t.meta.get("certification", t.certification()),
                           "check": t.meta.get("check")} for arch, t in res.tables.items()},
     }
+    if res.fsae:
+        doc["fsae"] = res.fsae
     return doc
 
 
@@ -742,6 +819,79 @@ def _table_4_1_section(res: StudyResult) -> list[str]:
     return lines
 
 
+def _table_5_5_section(res: StudyResult) -> list[str]:
+    """Table 5.5 (the SC19 on its endurance): every run, the thesis' value in brackets where it has one."""
+    p = res.problem
+    start = p.simulation.initial_soc * 100 if p.simulation is not None else float("nan")
+    lines = ["## Table 5.5: strategies on the endurance", "",
+             f"Backward simulation from {start:.0f} % SoC; the thesis' value in brackets where it has one (its "
+             "'Accelerator contribution' is accel_pedal, '0.6g/0.8g strategy' brake_0p6g/brake_0p8g; logged 2019 "
+             "Spain endurance). eta_b is eq. 4.1 as printed.", ""]
+    ref = {(r.strategy): row for r in res.runs
+           for (cyc, name), row in thesis.reference_results(p.name)[0].items() if name == r.strategy and cyc == r.cycle}
+    keys = [("braking_share_pct", "K_dc [%]", "{:.1f}"), ("braking_efficiency_pct", "eta_b [%]", "{:.2f}"),
+            ("brake_work_efficiency_pct", "eta_w [%]", "{:.2f}"), ("distance_km", "distance [km]", "{:.2f}"),
+            ("range_extension_km", "range extension [km]", "{:.2f}"), ("xi_reg_pct", "xi_reg [%]", "{:.2f}"),
+            ("regen_energy_kwh", "into the battery [kWh]", "{:.3f}"), ("soc_end", "SoC at the end [-]", "{:.3f}")]
+    for c in res.cycles:
+        runs = [r for r in res.runs if r.cycle == c.name]
+        rows = []
+        for key, label, fmt in keys:
+            cells = []
+            for r in runs:
+                row = ref.get(r.strategy, {})
+                val = row.get(key) if row.get(key) not in (None, "") else None
+                cells.append(fmt.format(getattr(r.kpis, key)) + (f" ({float(val):g})" if val is not None else ""))
+            rows.append([label] + cells)
+        lines += [f"### {c.name}", "", report.markdown_table(["KPI"] + [r.strategy for r in runs], rows), ""]
+    return lines
+
+
+def _fsae_section(res: StudyResult) -> list[str]:
+    """Braking in corners and the four-motor checks (:func:`fsae_stage`)."""
+    if not res.fsae:
+        return []
+    lines = ["## Braking in corners (friction ellipse per axle, section 1.6.3)", "",
+             "Per run: braking intervals whose longitudinal force leaves the axle's friction ellipse beside the "
+             "lateral force it carries (steady yaw balance F_y1 = m a_y b/L, F_y2 = m a_y a/L; `blendopt fsae "
+             "corners`). `optimal` cuts regen where an axle would leave it; `optimal_ignoring_corners` is the same "
+             "table with the lateral acceleration ignored.", ""]
+    for cname, rows in res.fsae.get("corners", {}).items():
+        table = []
+        for name, r in rows.items():
+            table.append([name, str(r["front"]["intervals"]), f"{r['front']['worst_excess_n']:.1f}",
+                          f"{r['front']['peak_combined_use']:.3f}", str(r["rear"]["intervals"]),
+                          f"{r['rear']['worst_excess_n']:.1f}", f"{r['rear']['peak_combined_use']:.3f}"])
+        first = next(iter(rows.values()), None)
+        lines += [f"### {cname}", ""]
+        if first:
+            lines += [f"{first['braking_intervals']} braking intervals, {first['braking_in_corners']} with "
+                      f"|a_y| > 0.1 g; grip mu = {first['mu']:g}.", ""]
+        lines += [report.markdown_table(["strategy", "front: intervals outside", "front: worst [N]",
+                                         "front: peak use", "rear: intervals outside", "rear: worst [N]",
+                                         "rear: peak use"], table), ""]
+        ign = rows.get("optimal_ignoring_corners")
+        if ign is not None:
+            lines += [f"Ignoring the lateral acceleration, the optimal table leaves the ellipse in "
+                      f"{ign['front']['intervals']} front and {ign['rear']['intervals']} rear braking intervals "
+                      f"(worst {max(ign['front']['worst_excess_n'], ign['rear']['worst_excess_n']):.1f} N) and "
+                      f"reaches eta_b {ign['braking_efficiency_pct']:.2f} %.", ""]
+    lines += ["## Four motors: the certified allocation", "",
+              "Left/right symmetric in straight braking (unequal forces would yaw the car): each axle's two motors "
+              "share its regen equally, and the per-axle problem is certified by the piecewise-quadratic frontier "
+              "search. Cross-check: a dense search over the front share and the total regen, written from the "
+              "reduced bounds alone, on 300 feasible cells (`blendopt.design.multi.cross_check`).", ""]
+    for arch, fm in res.fsae.get("four_motor", {}).items():
+        d = fm["dense_search"]
+        gains = ", ".join(f"{k} {v:.0f} W" for k, v in fm["symmetry_gain_w"].items())
+        lines += [f"- {arch}: {d['cells']} cells, search grid {d['shares']} shares x {d['totals']} totals; the "
+                  f"search beats the table at {d['search_beats_table']} cells (largest gain "
+                  f"{d['max_search_gain_over_table_w']:.3g} W) and exceeds the bound at {d['search_above_bound']}.",
+                  f"- what unequal left/right torques could add at most per axle (concave-envelope gap of one "
+                  f"motor's derived map, light braking): {gains}; not used (yaw moment).", ""]
+    return lines
+
+
 def _certification_section(res: StudyResult) -> list[str]:
     lines = ["## Optimal tables: certification", ""]
     st = res.stages.get("design")
@@ -840,6 +990,8 @@ def _bound_section(res: StudyResult) -> list[str]:
 def _differences_section(res: StudyResult) -> list[str]:
     p = res.problem
     lines = ["## What differs from the thesis and why", ""]
+    if p.name == thesis.FSAE_PROBLEM:
+        return lines + _fsae_differences(res)
     if p.name != thesis.URBAN_PROBLEM:
         lines += [f"The thesis has no results for {p.name}: "
                   + (p.description + ". " if p.description else "")
@@ -890,6 +1042,50 @@ def _differences_section(res: StudyResult) -> list[str]:
     return lines
 
 
+def _fsae_differences(res: StudyResult) -> list[str]:
+    """Table 5.5 against the thesis, each difference with the number behind its cause (the SC19)."""
+    ref = thesis.table_5_5_by_key()
+    items = []
+    for c in res.cycles:
+        cases = [(r, ref[(c.name, r.strategy)]) for r in res.runs if r.cycle == c.name and (c.name, r.strategy) in ref]
+        if not cases:
+            continue
+        k = cases[0][0].kpis
+        kdc = float(cases[0][1]["braking_share_pct"])
+        items.append(
+            f"K_dc {k.braking_share_pct:.1f} % against {kdc:g} %: the brake work at the wheels is "
+            f"{k.braking_energy_kwh:.3f} kWh of {k.traction_energy_kwh:.3f} kWh of traction on our cycle, the lap "
+            "simulation's driver on the FSG trackdrive layout (a point mass at the grip the driver factor allows, "
+            "full throttle to the braking point, no coasting); the thesis' share comes from the logged 2019 Spain "
+            "endurance (not public), where the driver lifts before braking. K_dc does not depend on the strategy.")
+        detail = "; ".join(f"{r.strategy} {r.kpis.braking_efficiency_pct:.2f} against {float(t['braking_efficiency_pct']):g}"
+                           f" (regen path wheel -> battery {r.kpis.regen_path_efficiency_pct:.1f} %)" for r, t in cases)
+        items.append(
+            f"eta_b (eq. 4.1) on {c.name}: {detail}. The order and the steps between strategies follow from the "
+            "regen torque each allows (16, 24, 31 N m) against the pack's charge limit (40 A: 10 A a cell, a "
+            "documented pulse assumption; with the continuous 5 A of Table 5.3 every strategy is more battery-bound, "
+            "`python tools/fsae_deviations.py`); the motor map is derived from the AMK DD5's datasheet constants, "
+            "not AMK's own map the thesis used (Fig. 5.22).")
+        xi = "; ".join(f"{r.strategy} {r.kpis.xi_reg_pct:.2f} % against {float(t['xi_reg_pct']):g} %, range "
+                       f"extension {r.kpis.range_extension_km:.2f} km against {float(t['range_extension_km']):g} km"
+                       for r, t in cases)
+        items.append(f"xi_reg (eq. 4.2) and the range extension (distance x xi_reg): {xi}. xi_reg scales with the "
+                     f"braking share: our K_dc is {k.braking_share_pct / kdc:.2f} times the thesis', so the energy "
+                     "put back per kWh drawn is larger at a similar eta_b.")
+        opt = [r for r in res.runs if r.cycle == c.name and r.strategy == "optimal"]
+        if opt:
+            best = max((r for r, _ in cases), key=lambda r: r.kpis.braking_efficiency_pct)
+            items.append(f"optimal (no thesis value): eta_b {opt[0].kpis.braking_efficiency_pct:.2f} % against "
+                         f"{best.strategy}'s {best.kpis.braking_efficiency_pct:.2f} %: both are bound by the pack's "
+                         "charge limit in most braking intervals; the table gains where it can choose the axle whose "
+                         "motors work more efficiently and loses regen in the cells next to the grip limit, where "
+                         "the design keeps friction alone on the 70:30 line (blendopt.design.grid.grip_edge_tightening).")
+    lines = [f"- {i}" for i in items]
+    lines += ["- The thesis' remaining inputs (its drivers' pedal traces, AMK's map, the pack's real build) are not "
+              "public; every value this problem assumes is documented beside it in the problem file.", ""]
+    return lines
+
+
 def summary_markdown(res: StudyResult) -> str:
     """summary.md of a study (deterministic: fixed precision, no timestamps, no paths outside the folder)."""
     p = res.problem
@@ -905,8 +1101,9 @@ def summary_markdown(res: StudyResult) -> str:
              ""]
     lines += _stage_section(res)
     lines += _table_2_1_section(res)
-    lines += _table_4_1_section(res)
+    lines += _table_5_5_section(res) if res.problem.name == thesis.FSAE_PROBLEM else _table_4_1_section(res)
     lines += _certification_section(res)
+    lines += _fsae_section(res)
     lines += _bound_section(res)
     lines += _differences_section(res)
     figs = sorted(res.figures)

@@ -158,3 +158,37 @@ def test_tables_are_exported_and_certification_and_gaps_reported(tmp_path):
         assert f"| parallel | {stored:.4f} | **{cap - stored:.4f} ({(cap - stored) / cap * 100:.1f} %)** |" in gaps
         # wall-clock entries never reach the files (a rerun reproduces them)
         assert "time_s" not in (tmp_path / "s" / "bounds" / "nedc_parallel.json").read_text()
+
+
+@pytest.fixture(scope="module")
+def sc19_subset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study") / "sc19"
+    res = study.run_study("sc19", skip=FAST, out=out)
+    return out, res
+
+
+def test_sc19_subset_reproduces_committed_results(sc19_subset):
+    out, res = sc19_subset
+    committed = RESULTS / "sc19"
+    assert (committed / "summary.md").is_file(), "results/sc19 is committed (blendopt study problems/sc19.toml)"
+    written = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    compared = [rel for rel in written if rel == "table_2_1.csv" or rel.startswith("runs/")]
+    assert len(compared) == 1 + len(study.heuristic_names(res.problem))  # the SC19 lists one cycle, its endurance
+    for rel in compared:
+        assert (out / rel).read_bytes() == (committed / rel).read_bytes(), f"results/sc19/{rel} differs"
+    ours = (out / "summary.md").read_text(encoding="utf-8")
+    theirs = (committed / "summary.md").read_text(encoding="utf-8")
+    assert section(ours, "Table 2.1") == section(theirs, "Table 2.1")
+    # the committed study designed one table (the car's parallel hydraulics) and ran its optimal strategy
+    assert (committed / "runs" / "fsae_endurance" / "optimal.json").is_file()
+    assert "| parallel |" in section(theirs, "Optimal tables")
+
+
+def test_sc19_summary_has_table_5_5_with_the_thesis_beside(sc19_subset):
+    out, res = sc19_subset
+    text = (out / "summary.md").read_text(encoding="utf-8")
+    table = section(text, "Table 5.5")
+    assert "(40)" in table and "(50)" in table and "(58)" in table   # the thesis' eta_b, Table 5.5
+    assert "Table 4.1" not in text
+    corners = section(text, "Braking in corners")
+    assert "brake_0p8g" in corners
