@@ -220,6 +220,9 @@ class LookupTable:
 
     def digest(self) -> str:
         """SHA-256 of the table's content (axes, outputs, values, status), for provenance."""
+        return self._cached("digest", self._digest)
+
+    def _digest(self) -> str:
         h = hashlib.sha256()
         h.update(json.dumps(self._header(), sort_keys=True).encode())
         for arr in (self.values, self.fallback, self.gap_w, self.stored_power_w):
@@ -228,13 +231,33 @@ class LookupTable:
         h.update("\x00".join(map(str, self.status.ravel())).encode())
         return h.hexdigest()
 
+    def _cached(self, name: str, compute):
+        """``compute()``, remembered while ``meta``'s top-level entries stay the same objects.
+
+        The arrays are never modified after construction; ``meta`` gets entries added after
+        construction (the design's final check), so a cached value is keyed on the identity of
+        every top-level entry (held, so an identity cannot be reused) and recomputed when one
+        changes. A back-off table's ``meta`` holds ~640,000 numbers: walking it once per export
+        format instead of once per call took the study's export from ~25 s to ~2 s a table.
+        """
+        items = tuple(self.meta.items())
+        cache = self.__dict__.setdefault("_cache", {})
+        hit = cache.get(name)
+        if hit is not None and len(hit[0]) == len(items) and all(
+                k1 == k2 and v1 is v2 for (k1, v1), (k2, v2) in zip(hit[0], items, strict=True)):
+            return hit[1]
+        value = compute()
+        cache[name] = (items, value)
+        return value
+
     # -- serialisation ----------------------------------------------------------
     def _header(self) -> dict:
+        """Axes, outputs and JSON-able meta (a new top-level dict; its ``meta`` is shared: read only)."""
         return {
             "format": FORMAT,
             "axes": [{"name": a.name, "unit": a.unit, "safe": a.safe, "values": a.values.tolist()} for a in self.axes],
             "outputs": [{"name": o.name, "unit": o.unit} for o in self.outputs],
-            "meta": _jsonable(self.meta),
+            "meta": self._cached("meta_json", lambda: _jsonable(self.meta)),
         }
 
     def to_dict(self) -> dict:
@@ -345,6 +368,8 @@ def _jsonable(obj):
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
+        if all(type(v) is float for v in obj):  # fast path: a flat list of floats (back-off margins)
+            return [v if math.isfinite(v) else None for v in obj]
         return [_jsonable(v) for v in obj]
     if isinstance(obj, (np.floating, float)):
         return None if not math.isfinite(float(obj)) else float(obj)

@@ -223,4 +223,5 @@ def _num(v: float) -> str:
 
 
 def _vs(values) -> str:
-    return "".join(f"<V>{_num(v)}</V>" for v in np.asarray(values, float).ravel())
+    items = np.asarray(values, float).ravel().tolist()
+    return "<V>" + "</V><V>".join(map(repr, items)) + "</V>" if items else ""
