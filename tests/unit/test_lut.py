@@ -86,3 +86,26 @@ def test_a_text_passed_as_path_is_not_echoed_whole():
     with pytest.raises(BlendoptError) as err:
         LookupTable.from_json(text)
     assert len(str(err.value)) < 300 and "cannot be read" in str(err.value)
+
+
+def test_digest_and_exports_follow_meta_added_after_construction(tmp_path):
+    # the design adds meta entries (its final check) after building the table; the cached
+    # digest and JSON-able meta must follow, or exported files would describe an older table
+    from blendopt.export.tables import csv_text, json_text
+
+    lut = table(bilin)
+    before = lut.digest()
+    assert '"check"' not in json_text(lut)
+    lut.meta["check"] = {"violations": 0, "margins": [0.5, float("nan")]}
+    assert lut.digest() != before
+    assert '"check":{"margins":[0.5,null],"violations":0}' in json_text(lut)
+    assert '"violations":0' in csv_text(lut)
+    lut.meta["x"] = [1, 3]  # replacing an entry, not only adding one
+    assert '"x":[1,3]' in json_text(lut)
+    assert LookupTable.from_json(_write(tmp_path, lut)).digest() == lut.digest()
+
+
+def _write(tmp_path, lut):
+    path = tmp_path / "t.json"
+    path.write_text(lut.to_json())
+    return path
