@@ -46,7 +46,7 @@ interval: grip F_1 <= mu F_z1 and D - F_1 <= mu F_z2; R13H's stability rule
 F_1 >= D N1/(N1 + N2); its minimum-rate rule (eq. 1.13 for every k, as
 :func:`~blendopt.physics.braking.ece_max_utilisation` states it: both axles'
 utilisation at most k_allowed(z) up to the rule's last rate)
-D - k_allowed N2 <= F_1 <= k_allowed N1. The option ``stability='always'``
+D - k_allowed N2 <= F_1 <= k_allowed N1. The option ``stability='every'``
 adds the rear at or below its ideal share (physical loads) at every rate.
 Their intersection is one interval, imposed exactly. Where it is empty (no
 split meets every rule within grip, e.g. a demand near the grip limit), the
@@ -141,9 +141,19 @@ from blendopt.physics.vehicle import VehicleModel
 from blendopt.units import J_PER_KWH
 
 ARCHITECTURES = ("series", "parallel")
-STABILITY_RULES = ("regulation", "always")
+STABILITY_RULES = ("regulation", "every")  # the names of [design] stability_margin
 RATE_BASES = ("brakes", "vehicle", "either")
 PROBLEM_CAP = "problem"  # fade cap as the problem defines it (see default_fade_cap_n)
+
+
+
+def _stability_rule(stability: str) -> str:
+    """The stability rule's name ('always', its name before 0.x, is read as 'every')."""
+    stability = "every" if stability == "always" else stability
+    if stability not in STABILITY_RULES:
+        raise BlendoptError(f"stability: expected one of {', '.join(STABILITY_RULES)}, got {stability!r}")
+    return stability
+
 
 # numerical scaling of the programme's variables: forces in kN, powers in kW, SoC in 1e-3
 _F = 1e3
@@ -262,14 +272,14 @@ def front_force_interval(model: VehicleModel, regulation, brake_force_n, speed_m
     ----------
     model : VehicleModel
     regulation : EceR13H or None
-        Without one, only grip (and, with ``stability='always'``, the ideal share) applies.
+        Without one, only grip (and, with ``stability='every'``, the ideal share) applies.
     brake_force_n : array_like
         Tyre brake force demanded [N].
     speed_mps, grade_rad : array_like
         Speed [m/s] and grade [rad].
     mu : float
         Road grip [-].
-    stability : {'regulation', 'always'}
+    stability : {'regulation', 'every'}
         ``regulation``: R13H's stability rule on its range of braking rates.
         ``always``: in addition, the rear at or below its ideal share (physical
         loads) at every rate, as the series heuristics keep it.
@@ -281,8 +291,7 @@ def front_force_interval(model: VehicleModel, regulation, brake_force_n, speed_m
     """
     if rate_basis not in RATE_BASES:
         raise BlendoptError(f"rate_basis: expected one of {', '.join(RATE_BASES)}, got {rate_basis!r}")
-    if stability not in STABILITY_RULES:
-        raise BlendoptError(f"stability: expected one of {', '.join(STABILITY_RULES)}, got {stability!r}")
+    stability = _stability_rule(stability)
     if rate_basis == "either":
         a = front_force_interval(model, regulation, brake_force_n, speed_mps, grade_rad, mu, stability, "brakes")
         b = front_force_interval(model, regulation, brake_force_n, speed_mps, grade_rad, mu, stability, "vehicle")
@@ -305,7 +314,7 @@ def front_force_interval(model: VehicleModel, regulation, brake_force_n, speed_m
     lo = np.maximum(0.0, d - mu * fz2)
     hi = np.minimum(d, mu * fz1)
     grip_lo, grip_hi = lo, hi
-    if stability == "always":
+    if stability == "every":
         lo = np.maximum(lo, d * fz1 / (fz1 + fz2))
     if regulation is None:
         return AxleInterval(lo, np.maximum(hi, lo), lo <= hi * (1 + 1e-12) + 1e-9, d, over, fz1, fz2)
@@ -834,7 +843,7 @@ def cycle_bound(problem, cycle, architecture: str = "series", fade_cap_n: float 
     fade_cap_n : float, None or 'problem'
         Cap on the total regen force [N]; ``None`` lifts it; ``'problem'``
         (default): :func:`default_fade_cap_n`.
-    stability : {'regulation', 'always'}
+    stability : {'regulation', 'every'}
         Where the rear may not use more adhesion than the front: on the
         regulation's range of braking rates, or at every rate.
     rate_basis : {'brakes', 'vehicle', 'either'}
@@ -864,8 +873,7 @@ def cycle_bound(problem, cycle, architecture: str = "series", fade_cap_n: float 
     t0 = time.perf_counter()
     if architecture not in ARCHITECTURES:
         raise BlendoptError(f"architecture: expected one of {', '.join(ARCHITECTURES)}, got {architecture!r}")
-    if stability not in STABILITY_RULES:
-        raise BlendoptError(f"stability: expected one of {', '.join(STABILITY_RULES)}, got {stability!r}")
+    stability = _stability_rule(stability)
     settings = settings or problem.simulation
     if settings is None:
         raise BlendoptError(f"{problem.source_file}: simulation: missing ([simulation] sets the initial SoC and grip)")

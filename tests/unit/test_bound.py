@@ -141,13 +141,13 @@ def test_auxiliary_load_is_taken_off_the_terminals(problems):
 def test_convex_case_equals_series_max_regen(problems, name):
     """Constant efficiency, no battery, no fade: stored power is eta_t eta v R, so the optimum puts as much
     regen as the rules allow; series_max_regen does exactly that (on two motors with equal efficiency too,
-    where its rear stays at or below the ideal share at every rate: stability 'always')."""
+    where its rear stays at or below the ideal share at every rate: stability 'every')."""
     problem = convex_variant(problems[name])
     basis = "brakes"
     for cycle in CYCLES:
         got = simulate(problem, "series_max_regen", cycle).kpis.regen_energy_kwh
         for cut in (True, False):  # the envelopes alone are exact for a linear power curve
-            r = bound.cycle_bound(problem, cycle, "series", fade_cap_n=None, stability="always", rate_basis=basis,
+            r = bound.cycle_bound(problem, cycle, "series", fade_cap_n=None, stability="every", rate_basis=basis,
                                   step_cut=cut)
             assert r.recoverable_energy_kwh == pytest.approx(got, rel=REL_TOL, abs=1e-9), (cycle, cut)
 
@@ -325,7 +325,7 @@ def test_axle_interval_rules(problems):
     assert iv.hi_n[2] == pytest.approx(k[2] * n1[2]) and iv.hi_n[3] == pytest.approx(k[3] * n1[3])
     assert iv.hi_n[4] == pytest.approx(min(d[4], fz1[4]))  # 0.7 g: past the rule's rates, front grip only
     assert iv.exact.all()
-    always = bound.front_force_interval(model, reg, d, 0.0, 0.0, 1.0, stability="always")
+    always = bound.front_force_interval(model, reg, d, 0.0, 0.0, 1.0, stability="every")
     fz1p, fz2p = model.axle_loads_n((d + model.road_load_n(0.0)) / model.mass_kg)
     assert np.all(always.lo_n >= d * fz1p / (fz1p + fz2p) - 1e-9)
     wet = bound.front_force_interval(model, reg, np.array([1.2 * model.weight_n]), 0.0, 0.0, 1.0)
@@ -343,7 +343,7 @@ def test_options_and_errors(problems):
     free = bound.cycle_bound(problem, "decel_test", "series", fade_cap_n=None)
     assert capped.fade_cap_n == 3500.0 and free.fade_cap_n is None
     assert capped.recoverable_energy_kwh < free.recoverable_energy_kwh
-    strict = bound.cycle_bound(problem, "wltc3b", "series", stability="always")
+    strict = bound.cycle_bound(problem, "wltc3b", "series", stability="every")
     loose = bound.cycle_bound(problem, "wltc3b", "series")
     assert strict.recoverable_energy_kwh <= loose.recoverable_energy_kwh * (1 + REL_TOL)
     assert pickle.loads(pickle.dumps(free)).recoverable_energy_kwh == free.recoverable_energy_kwh
@@ -562,7 +562,7 @@ def test_no_optimal_table_exceeds_the_bound(tmp_path, parent):
     path.write_text(COARSE_DESIGN.format(name=f"coarse_{parent}",
                                          parent=(PROBLEMS / f"{parent}.toml").as_posix()))
     problem = load_problem(str(path))
-    stability = "always" if problem.design.stability_margin == "every" else "regulation"
+    stability = "every" if problem.design.stability_margin == "every" else "regulation"
     for arch in ("series", "parallel"):
         table = design_table(problem, arch, "grid", check_points=200)
         strategy = make_strategy(f"optimal_{arch}", problem, table=table)
@@ -571,3 +571,13 @@ def test_no_optimal_table_exceeds_the_bound(tmp_path, parent):
             limit = bound.cycle_bound(problem, cycle, arch, stability=stability).recoverable_energy_kwh
             assert not run.trace.ece_flag.any(), (arch, cycle)
             assert run.kpis.regen_energy_kwh <= limit * (1 + REL_TOL), (arch, cycle, run.kpis.regen_energy_kwh, limit)
+
+
+def test_stability_rule_names_match_the_design_option():
+    # the bound's rules carry the names of [design] stability_margin; 'always' (old name) reads as 'every'
+    from blendopt.params import STABILITY_MARGINS
+
+    assert set(bound.STABILITY_RULES) == set(STABILITY_MARGINS)
+    assert bound._stability_rule("always") == "every"
+    with pytest.raises(BlendoptError, match="stability: expected one of regulation, every"):
+        bound._stability_rule("sometimes")
