@@ -250,6 +250,10 @@ class LookupTable:
         cache[name] = (items, value)
         return value
 
+    def __getstate__(self) -> dict:
+        """Pickle state without the cache (tables travel to worker processes; the cache is derived)."""
+        return {k: v for k, v in self.__dict__.items() if k != "_cache"}
+
     # -- serialisation ----------------------------------------------------------
     def _header(self) -> dict:
         """Axes, outputs and JSON-able meta (a new top-level dict; its ``meta`` is shared: read only)."""

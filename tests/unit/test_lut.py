@@ -109,3 +109,16 @@ def _write(tmp_path, lut):
     path = tmp_path / "t.json"
     path.write_text(lut.to_json())
     return path
+
+
+def test_pickle_round_trip_leaves_the_cache_behind():
+    import pickle
+
+    lut = table(bilin)
+    lut.meta["big"] = [float(i) for i in range(20000)]
+    bare = len(pickle.dumps(lut))
+    digest = lut.digest()  # fills the cache with a JSON-able copy of meta
+    back = pickle.loads(pickle.dumps(lut))
+    assert len(pickle.dumps(lut)) == bare
+    assert back.digest() == digest
+    assert np.array_equal(back.values, lut.values)
