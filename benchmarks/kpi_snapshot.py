@@ -19,6 +19,7 @@ import json
 import math
 
 from blendopt import get_cycle, load_problem, simulate, strategy_names
+from blendopt.cycles import builtin_names
 
 
 def flatten(d, prefix=""):
@@ -32,14 +33,15 @@ def flatten(d, prefix=""):
     return out
 
 
-def snapshot(problem_name: str, socs=(None,), repeat: int = 1) -> dict:
+def snapshot(problem_name: str, socs=(None,), repeat: int = 1, cycles=None) -> dict:
     p = load_problem(problem_name)
+    cycles = cycles or builtin_names()
     out = {}
     for soc in socs:
         settings = p.simulation if soc is None else dataclasses.replace(p.simulation, initial_soc=soc)
         tag = "" if soc is None else f"soc{soc}/"
         for mode in ("backward", "forward"):
-            for c in ("wltc3b", "nedc", "us06", "decel_test"):
+            for c in cycles:
                 cyc = get_cycle(c).repeated(repeat) if repeat > 1 else get_cycle(c)
                 for s in strategy_names(p):
                     out[f"{tag}{mode}/{c}/{s}"] = simulate(p, s, cyc, mode, settings=settings).kpis.as_dict()
@@ -70,8 +72,9 @@ def main() -> None:
     ap.add_argument("--initial-soc", type=float, nargs="*", default=[None],
                     help="start SoCs to run besides the problem's own (e.g. 0.79 0.205: taper, floor)")
     ap.add_argument("--repeat", type=int, default=1, help="each cycle repeated N times back to back")
+    ap.add_argument("--cycles", nargs="*", help="cycles to run (default: every built-in cycle)")
     args = ap.parse_args()
-    snap = snapshot(args.problem, args.initial_soc, args.repeat)
+    snap = snapshot(args.problem, args.initial_soc, args.repeat, args.cycles)
     with open(args.out, "w") as fh:
         json.dump(snap, fh, indent=1, sort_keys=True)
     if args.compare:

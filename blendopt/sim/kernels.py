@@ -245,7 +245,85 @@ def lap_pass(kap, up, ds, v_start, braking, trac, grid_step, pars, out):
         i_prev = i
 
 
-REFERENCE = {"battery_recursion": battery_recursion, "driver_loop": driver_loop, "lap_pass": lap_pass}
+# --------------------------------------------------------------------------------------------------
+# motor DC power through the efficiency map (blendopt.physics.powertrain.unit_electrical_power_w on floats)
+
+
+def _axis_index(axis, x):
+    # left node of x on a strictly increasing axis (x already clamped to it), as _bracket in powertrain
+    n = axis.shape[0]
+    lo, hi = 0, n
+    while lo < hi:  # number of nodes <= x (searchsorted side="right")
+        mid = (lo + hi) // 2
+        if axis[mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    i = lo - 1
+    if i < 0:
+        i = 0
+    if i > n - 2:
+        i = n - 2
+    return i
+
+
+def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):
+    """DC power [W] of one drive unit for signed tyre forces [N] at vehicle speeds [m/s] (fills ``out``).
+
+    The same formulas, in the same order, as
+    :func:`blendopt.physics.powertrain.unit_electrical_power_w`: motor speed and
+    torque through the gear (its losses on the motor side in traction, on the
+    wheel side in regeneration), the efficiency bilinear on the map's grid with
+    the inputs clamped to its edges, P_m/eta in traction and P_m eta in
+    regeneration, times the number of motors.
+
+    Parameters
+    ----------
+    force, speed : ndarray
+        Tyre force of the unit's axle, traction > 0 [N], and vehicle speed [m/s].
+    pars : ndarray
+        Wheel radius [m], motor count, gear ratio, transmission efficiency [-].
+    speed_axis, torque_axis, eta : ndarray
+        The efficiency map: speeds [rpm], signed torques [N m], efficiency [-] per (speed, torque).
+    out : ndarray
+        DC power [W], negative in regeneration.
+    """
+    r, count, gear, eta_t = pars[0], pars[1], pars[2], pars[3]
+    to_rpm = 60.0 / (2.0 * math.pi)
+    to_radps = 2.0 * math.pi / 60.0
+    s0, s1 = speed_axis[0], speed_axis[speed_axis.shape[0] - 1]
+    t0, t1 = torque_axis[0], torque_axis[torque_axis.shape[0] - 1]
+    for k in range(force.shape[0]):
+        f = force[k]
+        n_rpm = speed[k] / r * gear * to_rpm
+        wheel_torque = f * r / count
+        if f >= 0:
+            torque = wheel_torque / (gear * eta_t)
+        else:
+            torque = wheel_torque * eta_t / gear
+        p_mech = torque * (n_rpm * to_radps)
+        x = abs(n_rpm)
+        x = min(max(x, s0), s1)
+        y = min(max(torque, t0), t1)
+        i = _axis_index(speed_axis, x)
+        j = _axis_index(torque_axis, y)
+        wi = (x - speed_axis[i]) / (speed_axis[i + 1] - speed_axis[i])
+        wj = (y - torque_axis[j]) / (torque_axis[j + 1] - torque_axis[j])
+        e = ((1 - wi) * ((1 - wj) * eta[i, j] + wj * eta[i, j + 1])
+             + wi * ((1 - wj) * eta[i + 1, j] + wj * eta[i + 1, j + 1]))
+        if p_mech >= 0.0:
+            out[k] = count * (p_mech / e)
+        else:
+            out[k] = count * (p_mech * e)
+
+
+def unit_parameters(unit, wheel_radius_m: float) -> np.ndarray:
+    """Parameter vector of a drive unit for :func:`unit_power`."""
+    return np.array([wheel_radius_m, unit.count, unit.gear_ratio, unit.transmission_efficiency], dtype=float)
+
+
+REFERENCE = {"battery_recursion": battery_recursion, "driver_loop": driver_loop, "lap_pass": lap_pass,
+             "unit_power": unit_power}
 _COMPILED: dict = {}
 
 
@@ -273,8 +351,9 @@ def kernel(name: str):
         discharge = numba.njit(**opts)(_discharge_limit)
         current = numba.njit(**opts)(_current)
         lap_accel = numba.njit(**opts)(_lap_accel)
+        axis_index = numba.njit(**opts)(_axis_index)
         glb = {"_ocv": ocv, "_charge_limit": charge, "_discharge_limit": discharge, "_current": current,
-               "_lap_accel": lap_accel, "math": math}
+               "_lap_accel": lap_accel, "_axis_index": axis_index, "math": math}
         func = REFERENCE[name]
         # rebind the helpers the loop calls to their compiled versions
         clone = type(func)(func.__code__, {**func.__globals__, **glb}, func.__name__, func.__defaults__,
@@ -293,4 +372,5 @@ def pack_parameters(battery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return b.ocv.soc.astype(float), (b.ocv.ocv_v * b.cells_series).astype(float), pars
 
 
-__all__ = ["battery_recursion", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters"]
+__all__ = ["battery_recursion", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters", "unit_parameters",
+           "unit_power"]

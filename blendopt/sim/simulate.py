@@ -14,6 +14,8 @@ iteration to 1e-10 in SoC. Energies are integrals of U I over each interval.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from blendopt.cycles import Cycle, get_cycle
@@ -27,6 +29,7 @@ from blendopt.sim import kernels
 from blendopt.sim.analysis import wheel_force
 from blendopt.sim.results import AxleEnergy, Counts, Kpis, SimResult, Trace
 from blendopt.strategies import Strategy, make_strategy
+from blendopt.strategies.base import braking_loads
 from blendopt.units import J_PER_KWH, KMH_PER_MPS
 
 
@@ -43,6 +46,7 @@ def default_settings(problem) -> SimulationParams:
 
 _SINGLE_RESPLITS = 8  # battery-bound intervals re-split one at a time before the suffix fixed point
 _FIXED_POINT_PASSES = 60
+_CACHE_SIZE = 6  # prepared motions kept (each holds ~30 arrays of the trace's length)
 
 
 def _traction_split(problem, force_n, v):
@@ -58,12 +62,117 @@ def _traction_split(problem, force_n, v):
     return np.minimum(force_n * share_f, lim_f), np.minimum(force_n * (1 - share_f), lim_r), total
 
 
+def _axle_power_w(pt, axle, force_n, v):
+    """DC power [W] of an axle's units for signed tyre forces [N] at speeds [m/s].
+
+    :func:`blendopt.physics.powertrain.axle_electrical_power_w`; on an axle with one
+    drive unit, through the compiled :func:`blendopt.sim.kernels.unit_power` (the
+    same formulas in the same order) when the kernels are compiled.
+    """
+    units = pt.axle_units(axle)
+    if len(units) == 1 and kernels.jit_enabled():
+        unit = units[0]
+        emap = unit.motor.efficiency
+        out = np.empty(np.shape(force_n))
+        kernels.kernel("unit_power")(np.ascontiguousarray(force_n, dtype=float), np.ascontiguousarray(v, dtype=float),
+                                     kernels.unit_parameters(unit, pt.wheel_radius_m), emap.speed_rpm, emap.torque_nm,
+                                     emap.eta, out)
+        return out
+    return ptm.axle_electrical_power_w(pt, axle, force_n, v)
+
+
 def _regen_dc_w(pt, front_n, rear_n, v):
     """DC power [W] of regen tyre forces (negative: into the battery)."""
     if pt is None:
         return np.zeros(np.shape(front_n))
-    return (ptm.axle_electrical_power_w(pt, "front", -np.asarray(front_n), v)
-            + ptm.axle_electrical_power_w(pt, "rear", -np.asarray(rear_n), v))
+    return _axle_power_w(pt, "front", -np.asarray(front_n), v) + _axle_power_w(pt, "rear", -np.asarray(rear_n), v)
+
+
+class _Motion:
+    """What a speed trace needs whatever the strategy and the SoC (computed once, shared by strategies).
+
+    Wheel force and its braking / traction parts, the traction through the motors
+    and its DC power, the braking points, and per regen capacity the motor-limited
+    capacity at those points and its DC power. Arrays are read-only: traces of
+    several strategies on one motion share them.
+    """
+
+    def __init__(self, problem, model, t, v, grade, mu):
+        g_samples = np.broadcast_to(np.asarray(grade, dtype=float), t.shape)
+        wp = wheel_force(model, t, v, g_samples)
+        self.t, self.v = t, v
+        self.dt, self.vm, self.a, self.force = wp.dt_s, wp.speed_mps, wp.accel_mps2, wp.force_n
+        self.gm = 0.5 * (g_samples[1:] + g_samples[:-1])
+        self.braking_mask = self.force < 0
+        self.demand = np.where(self.braking_mask, -self.force, 0.0)
+        self.traction = np.where(self.braking_mask, 0.0, self.force)
+        self.n = n = self.dt.size
+        pt = problem.powertrain
+        if pt is not None:
+            tr_f, tr_r, self.tr_lim = _traction_split(problem, self.traction, self.vm)
+            self.unmet_motor = self.traction > self.tr_lim * (1 + 1e-9)
+            self.p_trac = _axle_power_w(pt, "front", tr_f, self.vm) + _axle_power_w(pt, "rear", tr_r, self.vm)
+            self.delivered = np.minimum(self.traction, self.tr_lim)
+        else:
+            self.tr_lim = None
+            self.unmet_motor = self.traction > 0
+            self.p_trac = np.zeros(n)
+            self.delivered = np.zeros(n)
+        self.idx = np.nonzero(self.braking_mask)[0]
+        self.db, self.vb, self.gb = self.demand[self.idx], self.vm[self.idx], self.gm[self.idx]
+        self.decel_g = np.where(self.braking_mask, -self.a / model.g, 0.0)
+        self.loads = braking_loads(model, self.db, mu, self.vb, self.gb)
+        for value in (*vars(self).values(), *(getattr(self.loads, f.name) for f in dataclasses.fields(self.loads))):
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+        self._capacity: dict = {}
+
+    def capacity(self, cap, soc0):
+        """(motor-limited capacity (front, rear) [N] at the braking points, its DC power [W] or None)."""
+        limits = isinstance(cap, RegenLimits)
+        key = (type(cap), id(cap.powertrain), id(cap.battery)) if limits else (id(cap), soc0)
+        hit = self._capacity.get(key)
+        if hit is None:
+            if limits:
+                motor_cap = cap.motor_limits_n(self.vb)
+                p_cap = -_regen_dc_w(cap.powertrain, motor_cap[0], motor_cap[1], self.vb) if cap.battery is not None else None
+            else:
+                motor_cap = cap(self.vb, np.full(self.vb.shape, soc0))
+                p_cap = None
+            motor_cap = tuple(np.asarray(x, dtype=float) for x in motor_cap)
+            for x in (*motor_cap, p_cap):
+                if x is not None:
+                    x.flags.writeable = False
+            hit = self._capacity[key] = (cap, motor_cap, p_cap)  # the capacity object held: its id stays unique
+        return hit[1], hit[2]
+
+
+_MOTIONS: dict = {}
+
+
+def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
+    """The :class:`_Motion` of a speed trace, from a small cache keyed by the objects and the arrays' bytes."""
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(speed_mps, dtype=float)
+    g = np.asarray(grade_rad, dtype=float)
+    objects = (model.vehicle, model.environment, problem.powertrain, problem.battery)
+    key = (tuple(id(o) for o in objects), model.load_state, float(mu), t.size, hash(t.tobytes()),
+           hash(v.tobytes()), g.shape, hash(g.tobytes()))
+    hit = _MOTIONS.get(key)
+    if hit is not None:
+        held, (t0, v0, g0), motion = hit
+        if (all(a is b for a, b in zip(held, objects, strict=True)) and np.array_equal(t0, t)
+                and np.array_equal(v0, v) and np.array_equal(g0, g)):
+            _MOTIONS[key] = _MOTIONS.pop(key)  # most recently used last
+            return motion
+    t_own, v_own, g_own = (np.array(x, dtype=float) for x in (t, v, g))
+    for x in (t_own, v_own, g_own):
+        x.flags.writeable = False
+    motion = _Motion(problem, model, t_own, v_own, g_own, mu)
+    _MOTIONS[key] = (objects, (t_own, v_own, g_own), motion)
+    while len(_MOTIONS) > _CACHE_SIZE:
+        _MOTIONS.pop(next(iter(_MOTIONS)))
+    return motion
 
 
 def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, settings: SimulationParams,
@@ -80,43 +189,23 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     discharge at all below the window's bottom), so SoC stays inside its window.
     """
     model = strategy.model
-    t = np.asarray(time_s, dtype=float)
-    v = np.asarray(speed_mps, dtype=float)
-    g_samples = np.broadcast_to(np.asarray(grade_rad, dtype=float), t.shape)
-    wp = wheel_force(model, t, v, g_samples)
-    dt, vm, a, force = wp.dt_s, wp.speed_mps, wp.accel_mps2, wp.force_n
-    gm = 0.5 * (g_samples[1:] + g_samples[:-1])
-    braking_mask = force < 0
-    demand = np.where(braking_mask, -force, 0.0)
-    traction = np.where(braking_mask, 0.0, force)
     mu = settings.road_grip
-    n = dt.size
+    m = _prepared(problem, model, time_s, speed_mps, grade_rad, mu)
+    t, v, dt, vm, a, force, gm = m.t, m.v, m.dt, m.vm, m.a, m.force, m.gm
+    braking_mask, demand, traction, n = m.braking_mask, m.demand, m.traction, m.n
     pt = problem.powertrain
     battery = problem.battery
-
-    # traction through the motors (SoC-independent)
-    if pt is not None:
-        tr_f, tr_r, tr_lim = _traction_split(problem, traction, vm)
-        unmet_motor = traction > tr_lim * (1 + 1e-9)
-        p_trac = ptm.axle_electrical_power_w(pt, "front", tr_f, vm) + ptm.axle_electrical_power_w(pt, "rear", tr_r, vm)
-    else:
-        unmet_motor = traction > 0
-        p_trac = np.zeros(n)
+    unmet_motor, p_trac = m.unmet_motor, m.p_trac
 
     # braking: the strategy once with the motor-limited capacity (SoC-independent)
-    idx = np.nonzero(braking_mask)[0]
-    db, vb, gb = demand[idx], vm[idx], gm[idx]
+    idx, db, vb, gb = m.idx, m.db, m.vb, m.gb
     cap = strategy.capacity
     battery_limited_capacity = isinstance(cap, RegenLimits) and cap.battery is not None and battery is not None
-    if isinstance(cap, RegenLimits):
-        motor_cap = cap.motor_limits_n(vb)
-    else:
-        motor_cap = cap(vb, np.full(vb.shape, settings.initial_soc))
-    split0 = strategy.split_force(db, vb, settings.initial_soc, mu, gb, capacity=motor_cap)
+    motor_cap, p_cap0 = m.capacity(cap, settings.initial_soc)
+    split0 = strategy.split_force(db, vb, settings.initial_soc, mu, gb, capacity=motor_cap, loads=m.loads)
     forces0 = [np.asarray(x, dtype=float) for x in (split0.friction_front_n, split0.friction_rear_n,
                                                      split0.regen_front_n, split0.regen_rear_n)]
     p_regen0 = _regen_dc_w(pt, forces0[2], forces0[3], vb)
-    p_cap0 = -cap.dc_power_w(*motor_cap, vb) if battery_limited_capacity else None
     grip0 = np.asarray(split0.grip_limited, dtype=bool)
     unmet0 = np.asarray(split0.unmet_n, dtype=float)
 
@@ -203,7 +292,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     unmet_braking[idx] = unmet_b
 
     # traction the powertrain delivered: the motor limit, then the battery's share where it capped the power
-    delivered = np.minimum(traction, tr_lim) if pt is not None else np.zeros(n)
+    delivered = m.delivered
     with np.errstate(divide="ignore", invalid="ignore"):
         fraction = np.where(p_trac > 0, np.clip(p_motor / p_trac, 0.0, 1.0), 0.0)
     delivered = np.where(limited, delivered * fraction, delivered)
@@ -218,7 +307,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     stability = u2 > u1 + 1e-6
     if stab_range is not None:
         stability &= (rate >= stab_range[0]) & (rate <= stab_range[1])
-    decel_g = np.where(braking_mask, -a / model.g, 0.0)
+    decel_g = m.decel_g
     pedal = np.zeros(n)
     if hasattr(strategy, "pedal_compensation_g"):
         pedal = np.where(braking_mask, strategy.pedal_compensation_g(demand / model.weight_n, ff + fr), 0.0)

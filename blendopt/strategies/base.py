@@ -92,7 +92,49 @@ def grip_capacity_n(model: VehicleModel, mu, speed_mps, grade_rad=0.0):
     return np.maximum(np.minimum(total, np.maximum(lift_limit, 0.0)), 0.0)
 
 
-def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps, grade_rad=0.0) -> BrakeSplit:
+@dataclass(frozen=True, slots=True)
+class BrakingLoads:
+    """What braking points need whatever the strategy splits (:func:`braking_loads`), computed once.
+
+    The simulator evaluates every strategy on the same braking points of a cycle;
+    these arrays [N, m/s^2, -] are the same for all of them and for every SoC.
+    """
+
+    road_n: np.ndarray  # road load at the points' speed and grade [N]
+    decel_mps2: np.ndarray  # deceleration the demanded force produces with the road loads [m/s^2]
+    front_load_n: np.ndarray  # axle normal loads at that deceleration [N]
+    rear_load_n: np.ndarray
+    ideal_share: np.ndarray  # front share of the ideal split at that deceleration [-] (eq. 1.8)
+    met_n: np.ndarray  # demand grip can give (:func:`grip_capacity_n`) [N]
+    unmet_n: np.ndarray  # demand beyond it [N]
+    front_grip_n: np.ndarray  # mu F_z of each axle at the deceleration of the met demand [N], >= 0
+    rear_grip_n: np.ndarray
+
+
+def braking_loads(model: VehicleModel, demand_n, mu, speed_mps, grade_rad=0.0) -> BrakingLoads:
+    """:class:`BrakingLoads` of demanded tyre brake forces [N] at grips [-], speeds [m/s] and grades [rad].
+
+    The same formulas as :func:`enforce_grip` and
+    :func:`blendopt.physics.braking.ideal_split_n` evaluate at those points.
+    """
+    demand = np.asarray(demand_n, dtype=float)
+    mu = np.asarray(mu, dtype=float)
+    road = model.road_load_n(speed_mps, grade_rad)
+    d = (demand + road) / model.mass_kg
+    fz1, fz2 = model.axle_loads_n(d, speed_mps, grade_rad)
+    cap = grip_capacity_n(model, mu, speed_mps, grade_rad)
+    met = np.minimum(demand, cap)
+    unmet = demand - met
+    if np.array_equal(met, demand):
+        gz1, gz2 = fz1, fz2
+    else:
+        gz1, gz2 = model.axle_loads_n(model.decel_from_brake_force(met, speed_mps, grade_rad), speed_mps, grade_rad)
+    return BrakingLoads(road, d, fz1, fz2, fz1 / (fz1 + fz2), met, unmet, np.maximum(mu * gz1, 0.0),
+                        np.maximum(mu * gz2, 0.0))
+
+
+def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps, grade_rad=0.0,
+                 loads: BrakingLoads | None = None) -> BrakeSplit:
     """ABS/EBD: each axle within mu F_z; the excess goes to the other axle; a shortfall is reported.
 
     A strategy's own split can exceed grip (a fixed K_b line over-brakes the
@@ -114,15 +156,20 @@ def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps
         Road grip [-].
     speed_mps, grade_rad : array_like
         Speed [m/s] and grade [rad].
+    loads : BrakingLoads, optional
+        :func:`braking_loads` of these points, when already computed.
     """
     demand = np.asarray(demand_n, dtype=float)
-    cap = grip_capacity_n(model, mu, speed_mps, grade_rad)
-    met = np.minimum(demand, cap)
-    unmet = demand - met
-    d = model.decel_from_brake_force(met, speed_mps, grade_rad)
-    fz1, fz2 = model.axle_loads_n(d, speed_mps, grade_rad)
-    lim1 = np.maximum(mu * fz1, 0.0)
-    lim2 = np.maximum(mu * fz2, 0.0)
+    if loads is None:
+        cap = grip_capacity_n(model, mu, speed_mps, grade_rad)
+        met = np.minimum(demand, cap)
+        unmet = demand - met
+        d = model.decel_from_brake_force(met, speed_mps, grade_rad)
+        fz1, fz2 = model.axle_loads_n(d, speed_mps, grade_rad)
+        lim1 = np.maximum(mu * fz1, 0.0)
+        lim2 = np.maximum(mu * fz2, 0.0)
+    else:
+        met, unmet, lim1, lim2 = loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n
     f1, f2 = split.front_n, split.rear_n
     tol = 1e-9 * np.maximum(demand, 1.0)
     short = unmet > tol
@@ -155,16 +202,18 @@ class OperatingPoint:
     mu: np.ndarray
     grade_rad: np.ndarray
     rate: np.ndarray  # braking rate the brakes must produce, z = demand / (m g) [-]
+    loads: BrakingLoads | None = None  # strategy-independent loads of these points (the simulator's)
 
     @classmethod
-    def of(cls, decel_g, speed_mps=0.0, soc=0.5, mu=1.0, grade_rad=0.0, rate=None) -> OperatingPoint:
+    def of(cls, decel_g, speed_mps=0.0, soc=0.5, mu=1.0, grade_rad=0.0, rate=None, loads=None) -> OperatingPoint:
         """Broadcast vehicle deceleration [g], speed [m/s], SoC [-], grip [-], grade [rad] and
-        braking rate [-] to one shape (``rate`` defaults to ``decel_g``)."""
+        braking rate [-] to one shape (``rate`` defaults to ``decel_g``); ``loads``: the points'
+        :class:`BrakingLoads` when known."""
         rate = decel_g if rate is None else rate
         arrays = np.broadcast_arrays(
             *(np.asarray(x, dtype=float) for x in (decel_g, speed_mps, soc, mu, grade_rad, rate))
         )
-        return cls(*(np.array(a) for a in arrays))
+        return cls(*(np.array(a) for a in arrays), loads)
 
 
 class Strategy(ABC):
@@ -211,7 +260,8 @@ class Strategy(ABC):
         demand = self.model.brake_force_demand_n(z, speed_mps, grade_rad)
         return self.split_force(demand, speed_mps, soc, mu, grade_rad)
 
-    def split_force(self, demand_n, speed_mps=0.0, soc=0.5, mu=1.0, grade_rad=0.0, capacity=None) -> BrakeSplit:
+    def split_force(self, demand_n, speed_mps=0.0, soc=0.5, mu=1.0, grade_rad=0.0, capacity=None,
+                    loads: BrakingLoads | None = None) -> BrakeSplit:
         """Forces [N] for a demanded total tyre brake force [N] at a speed [m/s], SoC [-], grip [-], grade [rad].
 
         The simulator's entry point (it knows the force the motion needs). The
@@ -220,7 +270,8 @@ class Strategy(ABC):
         layer (:func:`enforce_grip`) then keeps every axle within grip.
         ``capacity`` = (front, rear) regen capacity arrays [N] replaces the
         strategy's own capacity model at these points (the simulator evaluates
-        the SoC-independent motor limits once).
+        the SoC-independent motor limits once). ``loads`` = :func:`braking_loads` of
+        the same points, when the caller has them (the same numbers, computed once).
         """
         demand = np.asarray(demand_n, dtype=float)
         if np.any(demand < 0) or not np.all(np.isfinite(demand)):
@@ -228,12 +279,13 @@ class Strategy(ABC):
         rate = demand / self.model.weight_n
         v = np.asarray(speed_mps, dtype=float)
         grade = np.asarray(grade_rad, dtype=float)
-        decel = (demand + self.model.road_load_n(v, grade)) / self.model.weight_n
-        point = OperatingPoint.of(decel, v, soc, mu, grade, rate)
+        road = self.model.road_load_n(v, grade) if loads is None else loads.road_n
+        decel = (demand + road) / self.model.weight_n
+        point = OperatingPoint.of(decel, v, soc, mu, grade, rate, loads)
         demand = np.broadcast_to(demand, point.rate.shape).astype(float)
         cap_front, cap_rear = self.capacity(point.speed_mps, point.soc) if capacity is None else capacity
         own = self._split(point, demand, np.asarray(cap_front, float), np.asarray(cap_rear, float))
-        return enforce_grip(self.model, own, demand, point.mu, point.speed_mps, point.grade_rad)
+        return enforce_grip(self.model, own, demand, point.mu, point.speed_mps, point.grade_rad, loads)
 
     @abstractmethod
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:

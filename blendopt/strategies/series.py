@@ -17,6 +17,8 @@ class SeriesIdeal(Strategy):
     description = "series on the ideal curve, regen first on the driven axle"
 
     def _target_front_n(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n):
+        if point.loads is not None:
+            return demand_n * point.loads.ideal_share
         front, _ = braking.ideal_split_n(self.model, demand_n, point.speed_mps, point.grade_rad)
         return front
 
@@ -98,9 +100,13 @@ class SeriesMaxRegen(SeriesIdeal):
         (R13H Annex 5), the front's grip and the demand.
         """
         v, grade = point.speed_mps, point.grade_rad
-        ideal, _ = braking.ideal_split_n(self.model, demand_n, v, grade)
-        d = self.model.decel_from_brake_force(demand_n, v, grade)
-        fz1, fz2 = self.model.axle_loads_n(d, v, grade)
+        if point.loads is not None:
+            ideal = demand_n * point.loads.ideal_share
+            fz1, fz2 = point.loads.front_load_n, point.loads.rear_load_n
+        else:
+            ideal, _ = braking.ideal_split_n(self.model, demand_n, v, grade)
+            d = self.model.decel_from_brake_force(demand_n, v, grade)
+            fz1, fz2 = self.model.axle_loads_n(d, v, grade)
         reg = self.regulation
         z = point.rate
         n1, _ = braking.regulation_loads_n(self.model, z)
