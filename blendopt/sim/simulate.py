@@ -192,7 +192,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     mu = settings.road_grip
     m = _prepared(problem, model, time_s, speed_mps, grade_rad, mu)
     t, v, dt, vm, a, force, gm = m.t, m.v, m.dt, m.vm, m.a, m.force, m.gm
-    braking_mask, demand, traction, n = m.braking_mask, m.demand, m.traction, m.n
+    traction, n = m.traction, m.n
     pt = problem.powertrain
     battery = problem.battery
     unmet_motor, p_trac = m.unmet_motor, m.p_trac
@@ -285,37 +285,47 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         battery_power = current * volt
     p_motor = np.where(limited, p_batt - aux, p_trac + p_regen)
     ff, fr, rf, rr = (np.zeros(n) for _ in range(4))
-    ff[idx], fr[idx], rf[idx], rr[idx] = forces
-    grip = np.zeros(n, dtype=bool)
-    grip[idx] = grip_b
+    ffb, frb, rfb, rrb = forces
+    ff[idx], fr[idx], rf[idx], rr[idx] = ffb, frb, rfb, rrb
     unmet_braking = np.zeros(n)
     unmet_braking[idx] = unmet_b
 
     # traction the powertrain delivered: the motor limit, then the battery's share where it capped the power
     delivered = m.delivered
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fraction = np.where(p_trac > 0, np.clip(p_motor / p_trac, 0.0, 1.0), 0.0)
-    delivered = np.where(limited, delivered * fraction, delivered)
-    empty = limited & (soc[:-1] <= battery.discharge_min_soc + 1e-9) if battery is not None else np.zeros(n, bool)
+    if limited.any():
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fraction = np.where(p_trac > 0, np.clip(p_motor / p_trac, 0.0, 1.0), 0.0)
+        delivered = np.where(limited, delivered * fraction, delivered)
+        empty = limited & (soc[:-1] <= battery.discharge_min_soc + 1e-9)
+    else:
+        empty = np.zeros(n, dtype=bool)
 
-    front, rear = ff + rf, fr + rr
+    # flags on the braking intervals (elsewhere no brake acts: every flag is off)
+    front, rear = ffb + rfb, frb + rrb
+    total = front + rear
     k1, k2, rate = braking.ece_utilisation(model, front, rear)
     stab_ece, rate_ece = braking.ece_violations(problem.regulation, k1, k2, rate)
-    u1, u2, _ = braking.adhesion_utilisation(model, front, rear, vm, gm)
-    active = braking_mask & (front + rear > 1.0)
+    # adhesion utilisation (braking.adhesion_utilisation) with the loads at the deceleration the forces produce
+    fz1, fz2 = model.axle_loads_n((total + m.loads.road_n) / model.mass_kg, vb, gb)
+    u1, u2 = front / fz1, rear / fz2
+    active = total > 1.0
     stab_range = getattr(strategy, "stability_range_g", None)
     stability = u2 > u1 + 1e-6
     if stab_range is not None:
         stability &= (rate >= stab_range[0]) & (rate <= stab_range[1])
+    flags = np.zeros((3, n), dtype=bool)
+    flags[0, idx] = active & grip_b
+    flags[1, idx] = active & (stab_ece | rate_ece)
+    flags[2, idx] = active & stability
     decel_g = m.decel_g
     pedal = np.zeros(n)
     if hasattr(strategy, "pedal_compensation_g"):
-        pedal = np.where(braking_mask, strategy.pedal_compensation_g(demand / model.weight_n, ff + fr), 0.0)
+        pedal[idx] = strategy.pedal_compensation_g(db / model.weight_n, ffb + frb)
     return Trace(
         time_s=t, speed_mps=v, dt_s=dt, v_mid_mps=vm, accel_mps2=a, wheel_force_n=force, decel_demand_g=decel_g,
         friction_front_n=ff, friction_rear_n=fr, regen_front_n=rf, regen_rear_n=rr, traction_n=traction,
         motor_dc_power_w=p_motor, battery_power_w=battery_power, current_a=current, voltage_v=volt, soc=soc,
-        grip_flag=active & grip, ece_flag=active & (stab_ece | rate_ece), stability_flag=active & stability,
+        grip_flag=flags[0], ece_flag=flags[1], stability_flag=flags[2],
         pedal_compensation_g=pedal, unmet_traction=unmet_motor | limited, grade_rad=gm,
         unmet_braking_n=unmet_braking, battery_limited=limited, battery_empty=empty, traction_delivered_n=delivered,
         mass_kg=model.mass_kg, reference_speed_mps=reference_speed_mps,
@@ -389,30 +399,29 @@ def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: Simulati
 # ---------------------------------------------------------------------------
 
 
-def _events(mask: np.ndarray, dt: np.ndarray) -> tuple[int, float]:
-    m = mask.astype(int)
-    starts = int(np.sum(np.diff(np.concatenate([[0], m])) == 1))
-    return starts, float(np.sum(dt[mask]))
-
-
 def kpis(trace: Trace, cycle_name: str) -> Kpis:
-    """Thesis KPIs (eqs. 4.1-4.2, Table 4.1) and the simulator's own checks of a trace."""
+    """Thesis KPIs (eqs. 4.1-4.2, Table 4.1) and the simulator's own checks of a trace.
+
+    Energies are sums of F v dt (or U I dt) over the intervals, computed together
+    as one matrix-vector product; events count the rising edges of each flag.
+    """
     dt, vm = trace.dt_s, trace.v_mid_mps
-
-    def e(p) -> float:
-        return float(np.sum(p * dt)) / J_PER_KWH
-
-    braking = e(np.maximum(-trace.wheel_force_n, 0.0) * vm)
-    traction = e(trace.traction_n * vm)
-    regen_tyre = e((trace.regen_front_n + trace.regen_rear_n) * vm)
-    regen_batt = e(np.maximum(-trace.battery_power_w, 0.0))
-    batt_out = e(np.maximum(trace.battery_power_w, 0.0))
-    distance_km = float(np.sum(vm * dt)) / 1000.0
+    vdt = vm * dt
+    unmet_b = trace.unmet_braking_n
+    forces = np.stack([np.maximum(-trace.wheel_force_n, 0.0), trace.traction_n, trace.friction_front_n,
+                       trace.friction_rear_n, trace.regen_front_n, trace.regen_rear_n,
+                       trace.traction_n - trace.traction_delivered_n, unmet_b])
+    (braking, traction, fric_front, fric_rear, regen_front, regen_rear, unmet_traction_kwh,
+     unmet_braking_kwh) = (forces @ vdt / J_PER_KWH).tolist()
+    p = trace.battery_power_w
+    regen_batt, batt_out = (np.stack([np.maximum(-p, 0.0), np.maximum(p, 0.0)]) @ dt / J_PER_KWH).tolist()
+    regen_tyre = regen_front + regen_rear
+    distance_km = float(np.sum(vdt)) / 1000.0
     xi = 100.0 * regen_batt / batt_out if batt_out > 0 else 0.0
-    counts = {}
-    durations = {}
-    for key, mask in (("grip", trace.grip_flag), ("ece", trace.ece_flag), ("stability", trace.stability_flag)):
-        counts[key], durations[key] = _events(mask, dt)
+    masks = np.stack([trace.grip_flag, trace.ece_flag, trace.stability_flag, trace.unmet_traction, unmet_b > 1e-9])
+    durations = (masks @ dt).tolist()
+    starts = np.count_nonzero(masks[:3, 1:] & ~masks[:3, :-1], axis=1) + masks[:3, 0]
+    counts = dict(zip(("grip", "ece", "stability"), (int(x) for x in starts), strict=True))
     err = 0.0
     if trace.reference_speed_mps is not None:
         err = float(np.max(np.abs(trace.reference_speed_mps - trace.speed_mps))) * KMH_PER_MPS
@@ -420,7 +429,6 @@ def kpis(trace: Trace, cycle_name: str) -> Kpis:
     pedal = trace.pedal_compensation_g
     v = trace.speed_mps
     kinetic = float(np.sum(np.where(braking_mask, 0.5 * trace.mass_kg * (v[:-1] ** 2 - v[1:] ** 2), 0.0))) / J_PER_KWH
-    unmet_b = trace.unmet_braking_n
     empty = np.nonzero(trace.battery_empty)[0]
     return Kpis(
         cycle=cycle_name,
@@ -440,21 +448,17 @@ def kpis(trace: Trace, cycle_name: str) -> Kpis:
         range_extension_km=distance_km * xi / 100.0,
         soc_start=float(trace.soc[0]),
         soc_end=float(trace.soc[-1]),
-        axle_energy_kwh=AxleEnergy(
-            friction_front=e(trace.friction_front_n * vm),
-            friction_rear=e(trace.friction_rear_n * vm),
-            regen_front=e(trace.regen_front_n * vm),
-            regen_rear=e(trace.regen_rear_n * vm),
-        ),
+        axle_energy_kwh=AxleEnergy(friction_front=fric_front, friction_rear=fric_rear, regen_front=regen_front,
+                                   regen_rear=regen_rear),
         violations=Counts(**counts),
-        violation_duration_s=Counts(**durations),
+        violation_duration_s=Counts(*durations[:3]),
         max_speed_error_kmh=err,
         pedal_compensation_max_g=float(pedal.max()) if pedal.size else 0.0,
         pedal_compensation_mean_g=float(pedal[braking_mask].mean()) if braking_mask.any() else 0.0,
-        unmet_traction_s=float(np.sum(dt[trace.unmet_traction])),
-        unmet_traction_kwh=e((trace.traction_n - trace.traction_delivered_n) * vm),
-        unmet_braking_kwh=e(unmet_b * vm),
-        unmet_braking_s=float(np.sum(dt[unmet_b > 1e-9])),
+        unmet_traction_s=durations[3],
+        unmet_traction_kwh=unmet_traction_kwh,
+        unmet_braking_kwh=unmet_braking_kwh,
+        unmet_braking_s=durations[4],
         battery_empty_at_s=float(trace.time_s[empty[0]]) if empty.size else None,
         battery_empty_at_km=float(np.sum((vm * dt)[: empty[0]])) / 1000.0 if empty.size else None,
     )
