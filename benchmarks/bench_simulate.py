@@ -127,7 +127,7 @@ def kernel_speedups(problem, wltc, repeats: int) -> dict:
     args = (0, 0.5, dt, p, np.zeros(n), np.zeros(n), np.zeros(n, bool), soc_grid, ocv_grid, pars)
 
     def call(f):
-        return lambda: f(*args, np.empty(n + 1), np.empty(n), np.zeros(n, bool))
+        return lambda: f(*args, np.empty(n + 1), np.empty(n), np.zeros(n, bool), np.empty(n), np.empty(n))
 
     t_c, _ = timed(call(kernels.kernel("battery_recursion")), repeats)
     t_r, _ = timed(call(kernels.REFERENCE["battery_recursion"]), max(3, repeats // 5))

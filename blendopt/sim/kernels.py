@@ -65,7 +65,7 @@ def _current(e, r, power):
 
 
 def battery_recursion(start, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars,
-                      soc, p_batt, limited):
+                      soc, p_batt, limited, current, voltage):
     """Advance the battery from interval ``start`` (SoC ``soc0`` before it); stop at a battery-bound regen.
 
     Parameters
@@ -84,8 +84,10 @@ def battery_recursion(start, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid
         R [ohm], charge current [A], max pack voltage [V], taper start, taper end [-],
         pack charge power [W], discharge current [A], min pack voltage [V], discharge
         minimum SoC [-], pack discharge power [W], capacity [A s].
-    soc, p_batt, limited : ndarray
-        Outputs, written in place from ``start``.
+    soc, p_batt, limited, current, voltage : ndarray
+        Outputs, written in place from ``start``: SoC before each interval and after the last [-],
+        terminal power [W], whether the discharge limit capped it, current (positive on
+        discharge) [A] and terminal voltage U = E - R I [V] over each interval.
 
     Returns
     -------
@@ -111,7 +113,10 @@ def battery_recursion(start, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid
         else:
             limited[k] = False
         p_batt[k] = power
-        s = s - _current(e, r, power) * dt[k] / q
+        i = _current(e, r, power)
+        current[k] = i
+        voltage[k] = e - r * i
+        s = s - i * dt[k] / q
         soc[k + 1] = s
     return -1
 

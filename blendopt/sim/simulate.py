@@ -72,13 +72,19 @@ def _axle_power_w(pt, axle, force_n, v):
     units = pt.axle_units(axle)
     if len(units) == 1 and kernels.jit_enabled():
         unit = units[0]
+        key = (id(unit), pt.wheel_radius_m)
+        held = _UNIT_PARS.get(key)
+        if held is None or held[0] is not unit:
+            held = _UNIT_PARS[key] = (unit, kernels.unit_parameters(unit, pt.wheel_radius_m))
         emap = unit.motor.efficiency
         out = np.empty(np.shape(force_n))
         kernels.kernel("unit_power")(np.ascontiguousarray(force_n, dtype=float), np.ascontiguousarray(v, dtype=float),
-                                     kernels.unit_parameters(unit, pt.wheel_radius_m), emap.speed_rpm, emap.torque_nm,
-                                     emap.eta, out)
+                                     held[1], emap.speed_rpm, emap.torque_nm, emap.eta, out)
         return out
     return ptm.axle_electrical_power_w(pt, axle, force_n, v)
+
+
+_UNIT_PARS: dict = {}  # id(drive unit), wheel radius -> (the unit, its unit_power parameters)
 
 
 def _regen_dc_w(pt, front_n, rear_n, v):
@@ -126,6 +132,13 @@ class _Motion:
             if isinstance(value, np.ndarray):
                 value.flags.writeable = False
         self._capacity: dict = {}
+        self._pack = None
+
+    def pack(self, battery):
+        """:func:`blendopt.sim.kernels.pack_parameters` of the problem's battery (computed once)."""
+        if self._pack is None:
+            self._pack = kernels.pack_parameters(battery)
+        return self._pack
 
     def capacity(self, cap, soc0):
         """(motor-limited capacity (front, rear) [N] at the braking points, its DC power [W] or None)."""
@@ -231,9 +244,11 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         if battery_limited_capacity:
             p_cap[idx] = p_cap0
             has_cap[idx] = True
-        soc_grid, ocv_grid, pars = kernels.pack_parameters(battery)
+        soc_grid, ocv_grid, pars = m.pack(battery)
         soc = np.empty(n + 1)
         p_batt = np.empty(n)
+        current = np.empty(n)
+        volt = np.empty(n)
         run = kernels.kernel("battery_recursion")
         forces = [f.copy() for f in forces0]
         grip_b, unmet_b = grip0.copy(), unmet0.copy()
@@ -254,7 +269,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         pos[idx] = np.arange(idx.size)
         k, s0, single = 0, soc0, 0
         while True:
-            k = run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited)
+            k = run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited, current, volt)
             if k < 0:
                 break
             s0 = float(soc[k])
@@ -271,7 +286,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
             has_cap[idx[j]] = False
             previous = None
             for _ in range(_FIXED_POINT_PASSES):
-                run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited)
+                run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited, current, volt)
                 s_j = soc[idx[j]]
                 if previous is not None and np.max(np.abs(s_j - previous)) < 1e-13:
                     break
@@ -280,8 +295,6 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
             else:
                 raise BlendoptError("simulate: the battery's charge limit did not settle (SoC fixed point)")
             break
-        current = bat.current_for_power_a(battery, soc[:-1], p_batt)
-        volt = bat.terminal_voltage_v(battery, soc[:-1], current)
         battery_power = current * volt
     p_motor = np.where(limited, p_batt - aux, p_trac + p_regen)
     ff, fr, rf, rr = (np.zeros(n) for _ in range(4))

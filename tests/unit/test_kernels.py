@@ -80,14 +80,17 @@ def test_battery_recursion_constant_power_on_a_flat_ocv(urban, compiled):
     n, dt, power = 500, 1.0, 20e3
     run = kernels.kernel("battery_recursion") if compiled else kernels.REFERENCE["battery_recursion"]
     soc, p_batt, limited = np.empty(n + 1), np.empty(n), np.zeros(n, dtype=bool)
+    current, volt = np.empty(n), np.empty(n)
     k = run(0, 0.7, np.full(n, dt), np.full(n, power), np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool),
-            soc_grid, ocv_grid, pars, soc, p_batt, limited)
+            soc_grid, ocv_grid, pars, soc, p_batt, limited, current, volt)
     assert k == -1
     e, r = 3.6 * b.cells_series, b.resistance_ohm
     i = (e - math.sqrt(e * e - 4 * r * power)) / (2 * r)
     np.testing.assert_allclose(soc, 0.7 - i * dt * np.arange(n + 1) / b.capacity_as, rtol=0, atol=1e-12)
     assert not limited.any()
     np.testing.assert_allclose(p_batt, power)
+    np.testing.assert_allclose(current, i, rtol=1e-12)
+    np.testing.assert_allclose(volt, e - r * i, rtol=1e-12)
 
 
 @pytest.mark.parametrize("compiled", [False, True])
