@@ -367,6 +367,12 @@ def fsae_stage(problem, cycles, runs, tables) -> dict:
 BOUND_CASES = {"series": ("series", "problem"), "series_no_cap": ("series", None), "parallel": ("parallel", "problem")}
 
 
+# Cycles longer than this are left out of the bound stage: Clarabel's time grows faster than the braking steps
+# (measured on the SC19's lap simulation: 19 s for 2 laps, 37 s for 4 laps with an 'optimal_inaccurate' status,
+# while a WLTC bound takes under a second); the 22 km endurance (43,737 samples, 71 laps) would take many minutes.
+BOUND_MAX_SAMPLES = 10_000
+
+
 def study_bound_cases(problem) -> tuple[str, ...]:
     """The bound cases of a study: for a problem with one architecture (``[strategies.optimal]``), the bound of
     that table's rules alone; else every case of :data:`BOUND_CASES`."""
@@ -576,13 +582,22 @@ def run_study(problem, cycles=None, strategies=None, skip=(), progress: bool = F
         res.runs = simulate_stage(problem, res.cycles, names, res.tables, step=bar.step)
         res.stages["simulate"] = StageStatus("simulate", True, f"{len(res.runs)} runs (backward mode)")
         res.seconds["simulate"] = clock() - t0
-        if want["bound"]:
+        long_cycles = [c for c in res.cycles if c.time_s.size > BOUND_MAX_SAMPLES]
+        bounded = [c for c in res.cycles if c.time_s.size <= BOUND_MAX_SAMPLES]
+        too_long = (f"; left out (longer than {BOUND_MAX_SAMPLES} samples, beyond the study's time: Clarabel's time "
+                    "grows faster than the braking steps): "
+                    + ", ".join(f"{c.name} ({c.time_s.size} samples)" for c in long_cycles)) if long_cycles else ""
+        if want["bound"] and bounded:
             t0 = clock()
             bar.stage("cycle bounds")
-            res.bounds = bound_stage(problem, res.cycles, cases, step=bar.step)
+            res.bounds = bound_stage(problem, bounded, cases, step=bar.step)
+            bar.step(len(cases) * len(long_cycles))
             res.stages["bound"] = StageStatus("bound", True, f"{len(res.bounds)} bounds (cvxpy + Clarabel): "
-                                              + ", ".join(cases) + " per cycle")
+                                              + ", ".join(cases) + " per cycle" + too_long)
             res.seconds["bound"] = clock() - t0
+        elif want["bound"]:
+            bar.step(len(cases) * len(long_cycles))
+            res.stages["bound"] = StageStatus("bound", False, "not run: every cycle" + too_long.split(";", 1)[1])
         elif "bound" not in res.stages:
             res.stages["bound"] = StageStatus("bound", False, "not run: skipped (--skip bound)")
         if "optimal" in problem.strategies:
@@ -1054,7 +1069,8 @@ def _fsae_differences(res: StudyResult) -> list[str]:
         kdc = float(cases[0][1]["braking_share_pct"])
         items.append(
             f"K_dc {k.braking_share_pct:.1f} % against {kdc:g} %: the brake work at the wheels is "
-            f"{k.braking_energy_kwh:.3f} kWh of {k.traction_energy_kwh:.3f} kWh of traction on our cycle, the lap "
+            f"{k.braking_energy_kwh:.3f} kWh (the thesis: {float(cases[0][1]['braking_energy_kwh'] or 'nan'):g} kWh, "
+            f"section 5.6.2) of {k.traction_energy_kwh:.3f} kWh of traction on our cycle, the lap "
             "simulation's driver on the FSG trackdrive layout (a point mass at the grip the driver factor allows, "
             "full throttle to the braking point, no coasting); the thesis' share comes from the logged 2019 Spain "
             "endurance (not public), where the driver lifts before braking. K_dc does not depend on the strategy.")

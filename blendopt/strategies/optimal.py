@@ -226,10 +226,10 @@ class OptimalInWheel(OptimalTable):
         super().__init__(model, brakes, capacity, driven_axles, regulation, table)
         self.corner_aware = bool(params.corner_grip) if params is not None else False
 
-    def split_force(self, demand_n, speed_mps=0.0, soc=0.5, mu=1.0, grade_rad=0.0, capacity=None,
+    def split_force(self, demand_n, speed_mps=0.0, soc=0.5, mu=1.0, grade_rad=0.0, capacity=None, loads=None,
                     lateral_mps2=None) -> BrakeSplit:
         """As :meth:`Strategy.split_force`; with ``lateral_mps2`` [m/s^2] per point, regen yields to the ellipse."""
-        base = super().split_force(demand_n, speed_mps, soc, mu, grade_rad, capacity)
+        base = super().split_force(demand_n, speed_mps, soc, mu, grade_rad, capacity, loads)
         if lateral_mps2 is None or not self.corner_aware:
             return base
         demand = np.asarray(demand_n, dtype=float)
