@@ -11,7 +11,8 @@ parallel, four in-wheel motors as two left/right-symmetric pairs; the problem's 
   (built once, warm started), on a random subset of ``--nlp-points`` points;
 * ``naive_points_per_s``: a loop that builds a new CasADi/IPOPT problem for
   every point and solves it once (``--naive-points`` points);
-* ``speedup_vs_naive`` = certified / naive; ``points`` the grid size;
+* ``speedup_vs_naive`` = certified / naive; ``points`` the grid size; ``battery_binding`` the feasible
+  points where the battery's charge limit caps the regen (the certificate's flag);
   ``design_table_s``: the whole ``design_table`` (grip-edge pin, back-off and
   the final check at the problem's ``check_points``), timed once.
 
@@ -42,7 +43,8 @@ from blendopt.problem import load_problem
 def bench(name: str, nlp_points: int, naive_points: int, table: bool) -> dict:
     pb = load_problem(name)
     arch = pb.strategies["optimal"].architecture if "optimal" in pb.strategies else "series"
-    spec = DesignSpec.from_problem(pb, arch)
+    kind = pb.strategies["optimal"].kind if "optimal" in pb.strategies else "grid"
+    spec = DesignSpec.from_problem(pb, arch, kind)
     axes = design_axes(pb, spec)
     z, v, s, mu = grid_points(axes, spec)
     t0 = time.perf_counter()
@@ -80,10 +82,13 @@ def bench(name: str, nlp_points: int, naive_points: int, table: bool) -> dict:
         "median_gap_w": float(np.nanmedian(np.where(feas, sol.gap_w, np.nan))),
     }
     out["speedup_vs_naive"] = out["certified_points_per_s"] / out["naive_points_per_s"]
+    from blendopt.design.certify import certify_points
+
+    out["battery_binding"] = int(certify_points(pb, reduce_points(pb, spec, z, v, s, mu)).battery_binding.sum())
     out["nlp_speedup_vs_naive"] = out["nlp_points_per_s"] / out["naive_points_per_s"]
     if table:
         t0 = time.perf_counter()
-        tab = design_table(pb, arch, "grid")
+        tab = design_table(pb, arch, kind)
         out["design_table_s"] = time.perf_counter() - t0
         out["check_over_1_n"] = tab.meta["check"]["over_1_n"]
         out["backoff_cost_pct"] = tab.meta.get("backoff", {}).get("stored_power_cost_pct")
@@ -94,6 +99,7 @@ def bench(name: str, nlp_points: int, naive_points: int, table: bool) -> dict:
 
             out["dense_search"] = cross_check(pb, tab, sample=300)
     out["architecture"] = arch
+    out["kind"] = kind
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}
 
 

@@ -665,12 +665,16 @@ class OptimalStrategyParams:
 
     ``architecture``: the designed table it runs (``parallel``: friction on the
     hydraulic K_b line, regen on top; ``series``: brake-by-wire).
-    ``corner_grip``: query the table at the grip the friction ellipse leaves each
-    axle beside the lateral force it carries in a corner (thesis section 1.6.3),
-    where the cycle records a lateral acceleration; false ignores it.
+    ``kind``: ``grid`` (a grip axis) or ``robust`` (no grip axis, valid on every
+    road with at least ``[design] robust_min_mu``; below it the strategy does not
+    regenerate). ``corner_grip``: an axle whose longitudinal force would leave its
+    friction ellipse beside the lateral force it carries in a corner (thesis
+    section 1.6.3) gives up regen, where the cycle records a lateral acceleration;
+    false ignores it.
     """
 
     architecture: str
+    kind: str
     corner_grip: bool
 
 

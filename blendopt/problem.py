@@ -530,12 +530,14 @@ def _pedal_strategies(t: Table, resolved: dict) -> dict[str, Any]:
 
 def _optimal_strategy(t: Table, resolved: dict) -> OptimalStrategyParams:
     """``[strategies.optimal]``: the table-driven strategy of a car with in-wheel motors (issue 12)."""
-    t.expect(("architecture", "corner_grip"))
+    t.expect(("architecture", "kind", "corner_grip"))
     arch = t.string("architecture", choices=("parallel", "series"))
+    kind = t.string("kind", choices=("grid", "robust"))
     corner = _boolean(t, "corner_grip")
     resolved.update(t.resolved)
     resolved[t.key("architecture")] = {"value": arch, "unit": ""}
-    return OptimalStrategyParams(architecture=arch, corner_grip=corner)
+    resolved[t.key("kind")] = {"value": kind, "unit": ""}
+    return OptimalStrategyParams(architecture=arch, kind=kind, corner_grip=corner)
 
 
 def _lapsim(t: Table, resolved: dict) -> LapSimParams:

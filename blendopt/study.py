@@ -373,6 +373,11 @@ BOUND_CASES = {"series": ("series", "problem"), "series_no_cap": ("series", None
 BOUND_MAX_SAMPLES = 10_000
 
 
+def study_table_kind(problem) -> str:
+    """The kind of the tables a study designs: the problem's ``[strategies.optimal] kind``, else ``grid``."""
+    return problem.strategies["optimal"].kind if "optimal" in problem.strategies else "grid"
+
+
 def study_bound_cases(problem) -> tuple[str, ...]:
     """The bound cases of a study: for a problem with one architecture (``[strategies.optimal]``), the bound of
     that table's rules alone; else every case of :data:`BOUND_CASES`."""
@@ -572,7 +577,7 @@ def run_study(problem, cycles=None, strategies=None, skip=(), progress: bool = F
         if want["design"]:
             t0 = clock()
             bar.stage("optimal tables")
-            res.tables = design_stage(problem, archs, jobs=jobs, step=bar.step)
+            res.tables = design_stage(problem, archs, kind=study_table_kind(problem), jobs=jobs, step=bar.step)
             res.stages["design"] = StageStatus("design", True, "grid tables: " + ", ".join(res.tables))
             res.seconds["design"] = clock() - t0
         elif "design" not in res.stages:

@@ -30,7 +30,7 @@ def resolve_strategies(problem, requested: list[str] | None) -> list[str]:
 
 def _built_strategies(problem, names: list[str], lut: str | None) -> dict:
     """The table-driven strategies among ``names``, built once with their table (``--lut`` or the cache)."""
-    from blendopt.strategies import NEEDS_TABLE, make_strategy, table_architecture
+    from blendopt.strategies import NEEDS_TABLE, make_strategy, table_architecture, table_kind
 
     wanted = [n for n in names if n in NEEDS_TABLE]
     if lut is not None and not wanted:
@@ -48,7 +48,7 @@ def _built_strategies(problem, names: list[str], lut: str | None) -> dict:
         if table is None:
             from blendopt.design.cache import cached_table
 
-            t = cached_table(problem, table_architecture(problem, name))
+            t = cached_table(problem, table_architecture(problem, name), table_kind(problem, name))
         else:
             t = table
         out[name] = make_strategy(name, problem, table=t)

@@ -75,6 +75,6 @@ def cached_table(problem, architecture: str, kind: str = "grid", progress=None) 
     return table
 
 
-def provider(problem, architecture: str) -> LookupTable:
-    """The ``blendopt.table_providers`` entry point: the cached grid table of an architecture."""
-    return cached_table(problem, architecture, "grid")
+def provider(problem, architecture: str, kind: str = "grid") -> LookupTable:
+    """The ``blendopt.table_providers`` entry point: the cached table of an architecture (grid by default)."""
+    return cached_table(problem, architecture, kind)

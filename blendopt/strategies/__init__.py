@@ -50,6 +50,13 @@ ASKED_TABLES = {OptimalInWheel.name}
 NEEDS_TABLE[OptimalInWheel.name] = "parallel"  # the default; table_architecture() reads the problem's choice
 
 
+def table_kind(problem, name: str) -> str:
+    """The kind (``grid`` or ``robust``) of the table a table-driven strategy runs for ``problem``."""
+    if name in ASKED_TABLES and name in problem.strategies:
+        return problem.strategies[name].kind
+    return "grid"
+
+
 def table_architecture(problem, name: str) -> str:
     """The architecture of the table a table-driven strategy runs for ``problem``."""
     if name in ASKED_TABLES and name in problem.strategies:
@@ -139,7 +146,8 @@ def make_strategy(name: str, problem, capacity: RegenCapacity | None = None, loa
             raise BlendoptError(f"{problem.source_file}: powertrain: missing (the {name} strategy needs it)")
         kwargs["powertrain"] = problem.powertrain
     if name in NEEDS_TABLE:
-        kwargs["table"] = table_for(problem, table_architecture(problem, name), table)
+        kind = problem.strategies[name].kind if name in ASKED_TABLES and name in problem.strategies else "grid"
+        kwargs["table"] = table_for(problem, table_architecture(problem, name), table, kind)
     return cls(model, problem.brakes, capacity, driven_axles=driven, regulation=problem.regulation, **kwargs)
 
 
@@ -155,6 +163,7 @@ __all__ = [
     "enforce_grip",
     "make_strategy",
     "table_architecture",
+    "table_kind",
     "strategy_names",
     "unlimited_capacity",
 ]

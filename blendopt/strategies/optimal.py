@@ -37,7 +37,7 @@ from blendopt.units import KMH_PER_MPS
 PROVIDER_GROUP = "blendopt.table_providers"
 
 
-def table_for(problem, architecture: str, table: LookupTable | None = None) -> LookupTable:
+def table_for(problem, architecture: str, table: LookupTable | None = None, kind: str = "grid") -> LookupTable:
     """The table an optimal strategy runs: ``table`` when given, else the installed provider's.
 
     The provider (entry point group ``blendopt.table_providers``, name
@@ -54,7 +54,8 @@ def table_for(problem, architecture: str, table: LookupTable | None = None) -> L
         raise BlendoptError(f"optimal_{architecture}: expected a lookup table (--lut FILE), and no table provider "
                             f"is installed to design one (reinstall blendopt: pip install -e .)")
     provider = eps[0].load()
-    return check_table(problem, architecture, provider(problem, architecture))
+    designed = provider(problem, architecture) if kind == "grid" else provider(problem, architecture, kind)
+    return check_table(problem, architecture, designed)
 
 
 def check_table(problem, architecture: str, table: LookupTable) -> LookupTable:
@@ -202,6 +203,9 @@ def ellipse_room_n(model, mu, lateral_mps2, decel_mps2, speed_mps, grade_rad=0.0
     return out[0], out[1]
 
 
+CORNER_PASSES = 8  # alternating front/rear regen cuts; each pass sheds what the other axle's last cut added
+
+
 class OptimalInWheel(OptimalTable):
     """``optimal``: the certified table of a car with in-wheel motors (the SC19, issue 12).
 
@@ -214,7 +218,8 @@ class OptimalInWheel(OptimalTable):
     (:func:`ellipse_room_n`) gives up regen until it fits (parallel tables: the
     regen given up goes to the friction line, so the axle sheds 1 - its
     friction share of it); where no regen is left, and in series tables, the
-    ABS/EBD layer takes over as for every strategy.
+    ABS/EBD layer takes over as for every strategy (after the cut: the table's own
+    split is cut, then the ABS layer acts on the result).
     """
 
     name = "optimal"
@@ -225,21 +230,40 @@ class OptimalInWheel(OptimalTable):
         self.architecture = params.architecture if params is not None else "parallel"
         super().__init__(model, brakes, capacity, driven_axles, regulation, table)
         self.corner_aware = bool(params.corner_grip) if params is not None else False
+        valid = table.meta.get("design", {}).get("valid_for_mu_at_least") if "mu" not in table.axis_names else None
+        self.min_mu = float(valid) if valid is not None else 0.0  # a robust table holds for mu >= its design grip
+
+    def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
+        below = np.asarray(point.mu, float) < self.min_mu
+        if np.any(below):  # a road below the robust table's design grip: no regen (friction on the line)
+            cap_front_n = np.where(below, 0.0, np.inf if cap_front_n is None else cap_front_n)
+            cap_rear_n = np.where(below, 0.0, np.inf if cap_rear_n is None else cap_rear_n)
+        return super()._split(point, demand_n, cap_front_n, cap_rear_n)
 
     def split_force(self, demand_n, speed_mps=0.0, soc=0.5, mu=1.0, grade_rad=0.0, capacity=None, loads=None,
                     lateral_mps2=None) -> BrakeSplit:
         """As :meth:`Strategy.split_force`; with ``lateral_mps2`` [m/s^2] per point, regen yields to the ellipse."""
-        base = super().split_force(demand_n, speed_mps, soc, mu, grade_rad, capacity, loads)
         if lateral_mps2 is None or not self.corner_aware:
-            return base
+            return super().split_force(demand_n, speed_mps, soc, mu, grade_rad, capacity, loads)
+        # the table's own split (before the ABS/EBD layer), as Strategy.split_force builds it
         demand = np.asarray(demand_n, dtype=float)
+        if np.any(demand < 0) or not np.all(np.isfinite(demand)):
+            raise BlendoptError("demand_n: expected finite brake forces >= 0 [N]")
         v = np.asarray(speed_mps, dtype=float)
-        decel = (demand + self.model.road_load_n(v, grade_rad)) / self.model.mass_kg
-        room_f, room_r = ellipse_room_n(self.model, mu, lateral_mps2, decel, v, grade_rad)
+        grade = np.asarray(grade_rad, dtype=float)
+        road = self.model.road_load_n(v, grade) if loads is None else loads.road_n
+        point = OperatingPoint.of((demand + road) / self.model.weight_n, v, soc, mu, grade,
+                                  demand / self.model.weight_n, loads)
+        demand = np.broadcast_to(demand, point.rate.shape).astype(float)
+        cap_front, cap_rear = self.capacity(point.speed_mps, point.soc) if capacity is None else capacity
+        base = self._split(point, demand, np.asarray(cap_front, float), np.asarray(cap_rear, float))
+        room_f, room_r = ellipse_room_n(self.model, point.mu, lateral_mps2, (demand + road) / self.model.mass_kg,
+                                        point.speed_mps, point.grade_rad)
         ff, fr = np.array(base.friction_front_n, float), np.array(base.friction_rear_n, float)
         rf, rr = np.array(base.regen_front_n, float), np.array(base.regen_rear_n, float)
         phi = self.brakes.front_share if self.architecture == "parallel" else None
-        for _ in range(2):  # the front's shed regen loads the rear's friction a little (parallel): twice suffices
+        for _ in range(CORNER_PASSES):  # regen one axle sheds loads the other's friction (parallel): repeat
+            changed = False
             for axle in ("front", "rear"):
                 fx = ff + rf if axle == "front" else fr + rr
                 room = room_f if axle == "front" else room_r
@@ -248,16 +272,15 @@ class OptimalInWheel(OptimalTable):
                 if keep <= 0:  # series: the axle's own friction would take it back; the ABS layer acts
                     continue
                 cut = np.minimum(regen, np.maximum(fx - room, 0.0) / keep)
-                if not np.any(cut > 0):
+                if not np.any(cut > 1e-9):
                     continue
+                changed = True
                 if axle == "front":
                     rf = rf - cut
                 else:
                     rr = rr - cut
                 ff, fr = ff + phi * cut, fr + (1.0 - phi) * cut
-        out = enforce_grip(self.model, BrakeSplit(ff, fr, rf, rr), np.broadcast_to(demand, ff.shape), mu, v,
-                           grade_rad)
-        if base.grip_limited is not None and out.grip_limited is not None:
-            out = BrakeSplit(out.friction_front_n, out.friction_rear_n, out.regen_front_n, out.regen_rear_n,
-                             np.asarray(out.grip_limited, bool) | np.asarray(base.grip_limited, bool), out.unmet_n)
-        return out
+            if not changed:
+                break
+        return enforce_grip(self.model, BrakeSplit(ff, fr, rf, rr), demand, point.mu, point.speed_mps,
+                            point.grade_rad, loads)

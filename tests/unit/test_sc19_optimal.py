@@ -17,6 +17,7 @@ import blendopt
 from blendopt.design import multi
 from blendopt.design.certify import certify_table, table_stored_power_w
 from blendopt.design.grid import design_table
+from blendopt.design.reduce import tightening_from_meta
 from blendopt.physics import battery as bat
 from blendopt.problem import load_problem
 from blendopt.strategies import make_strategy, strategy_names
@@ -51,7 +52,16 @@ def coarse(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def table(coarse):
-    return design_table(coarse, coarse.strategies["optimal"].architecture)
+    return design_table(coarse, coarse.strategies["optimal"].architecture, coarse.strategies["optimal"].kind)
+
+
+def test_robust_table_gives_no_regen_below_its_design_grip(coarse, table):
+    s = make_strategy("optimal", coarse, table=table)
+    wet = s.split_force(np.array([1000.0]), np.array([15.0]), 0.5, 1.2)
+    dry = s.split_force(np.array([1000.0]), np.array([15.0]), 0.5, 1.5)
+    assert float(wet.regen_front_n[0] + wet.regen_rear_n[0]) == 0.0
+    assert float(dry.regen_front_n[0] + dry.regen_rear_n[0]) > 100.0
+    assert float(wet.friction_front_n[0]) == pytest.approx(0.7 * 1000.0)   # all on the 70:30 line
 
 
 def test_optimal_is_listed_for_the_sc19_only(sc19, urban):
@@ -89,14 +99,19 @@ def test_battery_charge_limit_binds_in_hard_braking(coarse, table):
     def node(k, x):
         return int(np.argmin(np.abs(table.axes[k].values - x)))
 
-    idx = (node(0, 0.6), node(1, 83.56), node(2, 0.5), node(3, 1.5))
+    assert table.axis_names == ("decel_g", "speed_kmh", "soc")   # the robust table (sc19.toml), valid at mu >= 1.5
+    idx = (node(0, 0.6), node(1, 83.56), node(2, 0.5))
     assert table.axes[0].values[idx[0]] == pytest.approx(0.6) and table.axes[1].values[idx[1]] == pytest.approx(83.5626)
     vals = table.values[idx]
     rf, rr = vals[table.output_index("regen_front_n")], vals[table.output_index("regen_rear_n")]
     v = float(table.axes[1].values[idx[1]]) / 3.6
     stored = float(table_stored_power_w(coarse, np.array([rf]), np.array([rr]), v, 0.5)[0])
     p_max = float(bat.max_charge_power_w(coarse.battery, 0.5))
-    p_table = p_max - max(0.01 * p_max, 150.0)                # grid.BATTERY_MARGIN_REL / _W
+    # less the margin the design recorded for the cell (1 % or 150 W, grown by the back-off where it had to)
+    tight = tightening_from_meta(table.meta, int(np.prod(table.values.shape[:-1])), 2)
+    margin = float(tight.battery_w[np.ravel_multi_index(idx, table.values.shape[:-1])])
+    assert margin >= max(0.01 * p_max, 150.0) - 1e-6
+    p_table = p_max - margin
     e = float(bat.ocv_v(coarse.battery, 0.5))
     stored_limit = e * float(bat.current_for_power_a(coarse.battery, 0.5, -p_table)) * -1.0
     assert stored == pytest.approx(stored_limit, rel=1e-6)
