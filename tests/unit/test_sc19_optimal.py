@@ -155,3 +155,22 @@ def test_corner_grip_cuts_regen_to_the_ellipse(coarse, table):
     assert float(total[0]) == pytest.approx(1500.0, rel=1e-12)
     # the rear sheds 60 N / (1 - 0.3) of regen, its friction takes 30 % of that back: 85.7 N less regen
     assert float(straight.regen_rear_n[0] - bent.regen_rear_n[0]) == pytest.approx(60.0 / 0.7, rel=1e-6)
+
+
+def test_endurance_order_of_table_5_5_holds_with_optimal_last(sc19):
+    # thesis Table 5.5: eta_b 40 < 50 < 58 % for accel_pedal, brake_0p6g, brake_0p8g; the optimal table (the
+    # problem's full [design] grid) must not fall below the best pedal strategy, and it stays inside every
+    # axle's friction ellipse on the lap
+    from blendopt.cycles import get_cycle
+    from blendopt.sim import corners
+    from blendopt.sim.simulate import simulate
+
+    cycle = get_cycle("fsae_endurance")
+    table = design_table(sc19, "parallel", sc19.strategies["optimal"].kind)
+    assert table.meta["certification"]["certified"] == table.meta["certification"]["feasible"]
+    eta = {name: simulate(sc19, name, cycle).kpis.braking_efficiency_pct
+           for name in ("accel_pedal", "brake_0p6g", "brake_0p8g")}
+    run = simulate(sc19, make_strategy("optimal", sc19, table=table), cycle)
+    assert eta["accel_pedal"] < eta["brake_0p6g"] < eta["brake_0p8g"] <= run.kpis.braking_efficiency_pct
+    s = corners.corner_braking_summary(sc19, run.trace, corners.interval_lateral_mps2(cycle))
+    assert s["front"]["intervals"] == 0 and s["rear"]["intervals"] == 0
