@@ -124,8 +124,12 @@ def check_forces(problem, table_meta: dict, decel_g, speed_mps, soc, mu, ff, fr,
 
 
 def check_table(problem, table: LookupTable, points: int = 100_000, seed: int = 0, include_cells: bool = True,
-                include_centres: bool = True) -> CheckResult:
+                include_centres: bool = True, box_points: int = 0) -> CheckResult:
     """Check a table at its cells, the centres of its grid boxes and ``points`` random points.
+
+    ``box_points`` adds that many random points inside every grid box (the
+    back-off's rounds use one: uniform points rarely land in the narrow boxes
+    of the fade band or the SoC taper's top).
 
     Infeasible cells (and points whose box touches one) are where the
     fallback applies; they are checked like every other point. Points whose
@@ -145,9 +149,16 @@ def check_table(problem, table: LookupTable, points: int = 100_000, seed: int = 
         mids = [0.5 * (a.values[1:] + a.values[:-1]) for a in axes]
         grids = np.meshgrid(*mids, indexing="ij")
         sets.append(np.stack([g.ravel() for g in grids], axis=1))
+    rng = np.random.default_rng(seed)
     if points:
-        rng = np.random.default_rng(seed)
         sets.append(lows + (highs - lows) * rng.random((points, len(axes))))
+    if box_points:
+        starts = np.meshgrid(*(a.values[:-1] for a in axes), indexing="ij")
+        widths = np.meshgrid(*(np.diff(a.values) for a in axes), indexing="ij")
+        s0 = np.stack([g.ravel() for g in starts], axis=1)
+        w = np.stack([g.ravel() for g in widths], axis=1)
+        for _ in range(box_points):
+            sets.append(s0 + w * rng.random(s0.shape))
     x = np.concatenate(sets, axis=0)
     z, v_kmh, s = x[:, 0], x[:, 1], x[:, 2]
     v = v_kmh / KMH_PER_MPS

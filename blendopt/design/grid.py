@@ -289,7 +289,7 @@ def table_from_solutions(problem, spec: DesignSpec, axes, sol: PointSolutions, e
 # Design with back-off
 # ---------------------------------------------------------------------------
 
-BACKOFF_TOL_N = 0.5  # the back-off runs until no checked point breaks a rule by more than this [N] (target: 1 N)
+BACKOFF_TOL_N = 0.5  # the back-off cures every checked point that breaks a rule by more than this [N] (target: 1 N)
 BACKOFF_ROUNDS = 30
 FINAL_SEED = 1_000_003  # the final check draws points the back-off never saw
 
@@ -405,7 +405,15 @@ RULE_AXES = {"front_grip": ("decel_g", "speed_kmh", "mu"), "rear_grip": ("decel_
              "front_min_rate": ("decel_g", "speed_kmh"), "rear_min_rate": ("decel_g", "speed_kmh"),
              "stability": ("decel_g", "speed_kmh"), "front_motor": ("speed_kmh",), "rear_motor": ("speed_kmh",),
              "battery": ("speed_kmh", "soc")}
-BACKOFF_CLEAN_ROUNDS = 2  # the back-off stops after this many consecutive rounds of fresh points find nothing
+# random points per grid box in each back-off round: uniform points alone rarely land in the fade band's
+# 0.22-0.55 km/h boxes at the SoC taper's top, where the cap-lifted fwd series table still broke the battery
+# limit by up to 30 N at 1-3 of 250,000 fresh points after converging
+BACKOFF_BOX_POINTS = 1
+BACKOFF_CLEAN_ROUNDS = 2
+# a round is clean when no point breaks a rule by more than this [N] (the issue's threshold); points between
+# BACKOFF_TOL_N and it are still cured. Next to the grip edge the pinned cells leave no room for a margin and
+# interpolation keeps 0.5-0.85 N of grip excess there, so "nothing over BACKOFF_TOL_N" never came
+BACKOFF_CLEAN_N = 1.0  # the back-off stops after this many consecutive rounds of fresh points find nothing
 
 
 def _spread_margin(axes, x, add, rule) -> np.ndarray:
@@ -455,14 +463,14 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
     """Tighten the cells around every violation the checker finds until none is left.
 
     Each round checks the table (cells, box centres, ``check_points`` fresh
-    random points); for each violating point the margin that cures its rule
+    random points and :data:`BACKOFF_BOX_POINTS` in every grid box); for each violating point the margin that cures its rule
     (front force ceiling or floor, a motor's limit, the battery's) grows by 1.5
     times the violation plus 0.1 N at the corners of its box on the axes the
     rule's limit depends on, at every node of the others
     (:data:`RULE_AXES`), and those cells are designed again. The rounds stop
     after :data:`BACKOFF_CLEAN_ROUNDS` consecutive rounds find no point over
-    :data:`BACKOFF_TOL_N` (or after :data:`BACKOFF_ROUNDS`; the report says
-    whether it converged).
+    :data:`BACKOFF_CLEAN_N` (or after :data:`BACKOFF_ROUNDS`; the report says
+    whether it converged); every point over :data:`BACKOFF_TOL_N` is cured.
     """
     from blendopt.design.check import CURE, RULES, check_table
 
@@ -479,19 +487,19 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
     converged = False
     for rnd in range(BACKOFF_ROUNDS):
         table = table_from_solutions(problem, spec, axes, sol)
-        res = check_table(problem, table, check_points, seed=rnd)  # fresh random points every round
+        # fresh random points every round, and one in every grid box (narrow boxes get their share)
+        res = check_table(problem, table, check_points, seed=rnd, box_points=BACKOFF_BOX_POINTS)
         summary = res.summary()
         history.append(summary)
         if first is None:
             first = summary
         bad = res.worst_n > BACKOFF_TOL_N
+        clean = clean + 1 if not (res.worst_n > BACKOFF_CLEAN_N).any() else 0
+        if clean >= BACKOFF_CLEAN_ROUNDS:
+            converged = True
+            break
         if not bad.any():
-            clean += 1
-            if clean >= BACKOFF_CLEAN_ROUNDS:
-                converged = True
-                break
             continue
-        clean = 0
         x = np.stack([res.decel_g, res.speed_mps * KMH_PER_MPS, res.soc] + ([res.mu] if len(axes) > 3 else []),
                      axis=1)[bad]
         changed = np.zeros(n, bool)
@@ -532,6 +540,7 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
         "converged": converged,
         "clean_rounds_required": BACKOFF_CLEAN_ROUNDS,
         "tolerance_n": BACKOFF_TOL_N,
+        "clean_n": BACKOFF_CLEAN_N,
         "before": first,
         "after": history[-1],
         "cells_tightened": int(((tight.lo_n > 0) | (tight.hi_n > 0) | (tight.battery_w > 0)
