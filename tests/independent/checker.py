@@ -174,26 +174,42 @@ def brute_force(car: Car, architecture: str, z, v, s, mu, conventions=("brake",)
     def grid(c, span, n):
         return np.linspace(c - span, c + span, n) if span > 0 else np.array([c])
 
+    def frontier(x):
+        """The largest rear regen each front regen allows by the linear rules (the battery checked by value)."""
+        if architecture == "series":
+            y = np.minimum(np.minimum(cap_r, total - x), F - np.maximum(lo_t, x))
+        else:
+            y = np.minimum(np.minimum(cap_r, total - x), (x * (1 - car.phi) + car.phi * F - lo_t) / car.phi)
+        return np.maximum(y, 0.0)
+
     xs = np.linspace(0.0, cap_f, n_coarse) if cap_f > 0 else np.array([0.0])
     ys = np.linspace(0.0, cap_r, n_coarse) if cap_r > 0 else np.array([0.0])
     X, Y = np.meshgrid(xs, ys, indexing="ij")
+    xf = np.linspace(0.0, cap_f, 20 * n_coarse) if cap_f > 0 else np.array([0.0])
+    X = np.concatenate([X.ravel(), xf])
+    Y = np.concatenate([Y.ravel(), frontier(xf)])
     val = value(X, Y)
     dx = xs[1] - xs[0] if xs.size > 1 else 0.0
     dy = ys[1] - ys[0] if ys.size > 1 else 0.0
-    order = np.argsort(val.ravel())[::-1][:keep]
-    cands = [(X.ravel()[k], Y.ravel()[k]) for k in order if np.isfinite(val.ravel()[k])]
-    best = (float(np.max(val)), float(X.ravel()[order[0]]), float(Y.ravel()[order[0]]))
-    if not np.isfinite(best[0]):
+    order = np.argsort(val)[::-1][:keep]
+    if not np.isfinite(val[order[0]]):
         return -np.inf, 0.0, 0.0
-    for cx, cy in cands:
+    best = (float(val[order[0]]), float(X[order[0]]), float(Y[order[0]]))
+    for k in order:
+        if not np.isfinite(val[k]):
+            continue
+        cx, cy = float(X[k]), float(Y[k])
         sx, sy = 2 * dx, 2 * dy
         for _ in range(zooms):
             gx, gy = np.meshgrid(grid(cx, sx, 41), grid(cy, sy, 41), indexing="ij")
+            fx = grid(cx, sx, 401)
+            gx = np.concatenate([gx.ravel(), fx])
+            gy = np.concatenate([gy.ravel(), frontier(fx)])
             vv = value(gx, gy)
-            k = int(np.argmax(vv))
-            if np.isfinite(vv.ravel()[k]):
-                cx, cy = float(gx.ravel()[k]), float(gy.ravel()[k])
-                if vv.ravel()[k] > best[0]:
-                    best = (float(vv.ravel()[k]), cx, cy)
+            j = int(np.argmax(vv))
+            if np.isfinite(vv[j]):
+                cx, cy = float(gx[j]), float(gy[j])
+                if vv[j] > best[0]:
+                    best = (float(vv[j]), cx, cy)
             sx, sy = sx / 10, sy / 10
     return best

@@ -15,9 +15,12 @@ everything itself. Equations:
   regulation's axle loads P_1 = m g (b + z_b h)/l, P_2 = m g (a - z_b h)/l (no aero: a type-approval test):
   stability, rear utilisation F_2/P_2 not above the front's F_1/P_1 for 0.15 <= z_b <= 0.8; minimum rate
   (eq. 1.13), z_b >= 0.1 + 0.85 (k - 0.2) for each axle's utilisation k in 0.2..0.8, i.e. k <= 0.2 + (z_b -
-  0.1)/0.85 (at least 0.2) while z_b < 0.1 + 0.85 x 0.6. ``conventions=("brake", "vehicle")`` also applies the
-  rules at the vehicle's deceleration with the physical (aero) loads, the stricter rule the package states it
-  designs to (``blendopt/design/reduce.py`` docstring);
+  0.1)/0.85 (at least 0.2) while z_b < 0.1 + 0.85 x 0.6. ``conventions`` picks where the rules are applied:
+  "brake" (the regulation's form above), "vehicle" (at the vehicle's real deceleration with the physical
+  loads) and "brake_aero" (at z_b with the physical load function: downforce and the drag's pitching moment
+  but not the drag's share of the deceleration). The package states (``blendopt/design/reduce.py``
+  docstring) that its tables meet the rules at both of its conventions, ("brake_aero", "vehicle"): the
+  certificate is checked against that problem, the cells against the regulation's form;
 * motors (section 3.3): per motor, regen torque at most min(T_peak, P_peak/omega) up to the speed limit (zero
   above it), ramped linearly to zero from the fade-start speed down to the cut-off; motor speed
   n = v i / r; a unit's tyre force r_u gives each of its ``count`` motors the torque r_u r eta_t/(i count)
@@ -163,6 +166,11 @@ class Car:
                 zc = F / mg
                 p1 = mg * (self.b + zc * self.h) / self.l
                 p2 = mg * (self.a - zc * self.h) / self.l
+            elif conv == "brake_aero":
+                # the package's stated "braking rate" convention: its physical load function evaluated at
+                # z_b (with the downforce and the drag's pitching moment, but not the drag's deceleration)
+                zc = F / mg
+                p1, p2 = self.axle_loads(zc * self.g, v)
             else:
                 zc = decel / self.g
                 p1, p2 = fz1, fz2
