@@ -148,6 +148,8 @@ def test_model_against_hand_calculations():
 @pytest.mark.parametrize("key", CASES)
 def test_every_feasible_cell_meets_every_rule(tables, key):
     problem, arch, table, car = tables[key]
+    if "mu" not in table.axis_names:   # robust table: checked at the grip it claims, the problem's design minimum
+        assert table.meta["design"]["valid_for_mu_at_least"] == problem.design.robust_min_mu
     chk = check_cells(car, table, arch, REGULATION)
     assert chk.index.size > 0.1 * table.feasible.size
     worst = chk.worst()
@@ -272,3 +274,40 @@ def test_corrupted_tables_are_caught(tables, key):
     # the uncorrupted cell passes the same audit
     best, bound, _ = audit(car, table, arch, np.array([cell]))
     assert best[0] <= bound[0] + 0.5 + 1e-6 * bound[0]
+
+
+# ---------------------------------------------------------------------------
+# The efficiency maps the model reads are the data files, scaled as the problem files say
+# ---------------------------------------------------------------------------
+
+
+def _read_map(path: Path):
+    lines = [ln for ln in path.read_text().splitlines() if ln and not ln.startswith("#")]
+    torque = np.array(lines[0].split(",")[1:], float)
+    rows = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    return rows[:, 0], torque, rows[:, 1:]
+
+
+@pytest.mark.parametrize("name,motor_file,peak_nm,peak_w", [("urban_fwd", "MC_PM49", 280.0, 80e3),
+                                                          ("sc19", "AMK_DD5-14-10-POW", 21.0, None)])
+def test_loaded_map_is_the_data_file_scaled(name, motor_file, peak_nm, peak_w):
+    """urban_fwd: torque x 280/274.4, speed x the ratio of base speeds (80 kW/280 N m against the source's
+    largest T omega over its torque-limit file / 274.4 N m); efficiencies unchanged. SC19: the file as is.
+    Columns beyond the measured regen edge (the problem's loss-model extension) are not checked here."""
+    d = PROBLEMS.parent / "motors"
+    rpm, nm, eta = _read_map(d / f"{motor_file}_eff_map.csv")
+    unit = load_problem(name).powertrain.units[0]
+    em = unit.motor.efficiency
+    k = em.torque_nm.size - nm.size
+    if peak_w is not None:
+        lim = np.array([[float(x) for x in ln.split(",")] for ln in
+                        (d / f"{motor_file}_torque_limits.csv").read_text().splitlines()[2:] if ln])
+        src_t = lim[:, 1].max()
+        src_base = np.max(lim[:, 1] * lim[:, 0]) / src_t
+        np.testing.assert_allclose(em.speed_rpm, rpm * (peak_w / peak_nm * 60 / (2 * np.pi)) / src_base, rtol=1e-12)
+        np.testing.assert_allclose(em.torque_nm[k:], nm * peak_nm / src_t, rtol=1e-12)
+    else:
+        assert k == 0
+        np.testing.assert_array_equal(em.speed_rpm, rpm)
+        np.testing.assert_array_equal(em.torque_nm, nm)
+    np.testing.assert_array_equal(em.eta[:, k:], eta)
