@@ -51,11 +51,17 @@ mu = {mu}
 check_points = 300
 """
 URBAN = dict(step=0.1, dmax=1.0, speeds="[0.0, 30.0, 60.0, 100.0, 164.8]", soc="[0.5, 0.78]", mu="[0.5, 1.0]")
+# 0.01 g steps at high speed: where R13H's braking rate z_b is in 0.75-0.8 but the vehicle's deceleration
+# (with 0.05-0.07 g of road load) is above 0.8, the package's stated band lets the front force fall up to 146 N
+# below the regulation's stability floor F (b + z_b h)/l (its braking-rate loads subtract the drag's pitching
+# moment); the cells must still meet the regulation
+HIGH = dict(step=0.01, dmax=1.0, speeds="[110.0, 130.0, 150.0, 164.8]", soc="[0.3, 0.5]", mu="[1.0, 1.2]")
 SC19 = dict(step=0.2, dmax=1.8, speeds="[0.0, 20.0, 50.0, 90.0]", soc="[0.5, 0.95]", mu="[1.0, 1.5]")
 CASES = {"urban_fwd-series": ("urban_fwd", "series", "grid", URBAN),
          "urban_fwd-parallel": ("urban_fwd", "parallel", "grid", URBAN),
          "urban_awd-series": ("urban_awd", "series", "grid", URBAN),
          "urban_awd-parallel": ("urban_awd", "parallel", "grid", URBAN),
+         "urban_awd-series-high-speed": ("urban_awd", "series", "grid", HIGH),
          "sc19-parallel-robust": ("sc19", "parallel", "robust", SC19)}
 RULE_TOL_N = 1.0
 SAMPLE = 16          # cells per table for the brute-force search
