@@ -317,3 +317,17 @@ def test_loaded_map_is_the_data_file_scaled(name, motor_file, peak_nm, peak_w):
         np.testing.assert_array_equal(em.speed_rpm, rpm)
         np.testing.assert_array_equal(em.torque_nm, nm)
     np.testing.assert_array_equal(em.eta[:, k:], eta)
+
+
+def test_the_checker_imports_none_of_the_code_it_checks():
+    """The model and checker import no blendopt module; this file only the parameters and the designer."""
+    import ast
+
+    here = Path(__file__).resolve().parent
+    for name, allowed in (("physics.py", set()), ("checker.py", set()),
+                          ("test_table_certificates.py", {"blendopt", "blendopt.problem", "blendopt.design.grid"})):
+        tree = ast.parse((here / name).read_text())
+        mods = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        mods |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        used = {m for m in mods if m == "blendopt" or m.startswith("blendopt.")}
+        assert used <= allowed, (name, used - allowed)
