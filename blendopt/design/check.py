@@ -86,8 +86,12 @@ def check_forces(problem, table_meta: dict, decel_g, speed_mps, soc, mu, ff, fr,
     lo_s, hi_s = reg.stability_decel_range_g
     total = f1 + f2
     for physical, decel in ((False, total / model.mass_kg), (True, (total + road) / model.mass_kg)):
-        fz1, fz2 = model.axle_loads_n(decel, v)
         rate = decel / model.g
+        if physical:  # the real loads (aero, drag moment) at the car's deceleration
+            fz1, fz2 = model.axle_loads_n(decel, v)
+        else:  # the regulation's frame: R13H Annex 5 loads at the brakes' rate, written here again
+            fz1 = model.weight_n * (model.b_m + rate * model.h_m) / model.l_m
+            fz2 = model.weight_n * (model.a_m - rate * model.h_m) / model.l_m
         if physical:  # grip at the real load transfer; ECE R13H in the regulation's frame and the physical one
             put("front_grip", f1 - mu * fz1)
             put("rear_grip", f2 - mu * fz2)

@@ -10,9 +10,11 @@ Every rule is written here again, in CasADi, from the parameter dataclasses
 (road loads, axle loads with load transfer and aero, ECE R13H, motor envelope
 with the low-speed fade, battery charge limit through the OCV curve, fade cap,
 architecture), so that the numpy reduction (:mod:`blendopt.design.reduce`) and
-this formulation check each other. ECE R13H's axle loads are evaluated at the
-brakes' braking rate and at the vehicle's deceleration with the road loads,
-grip at the latter only, as in the reduction. The objective is the chemical power stored in the battery,
+this formulation check each other. ECE R13H is held in two frames: the
+regulation's (Annex 5 loads, static + z h P/l without aero, at the brakes'
+braking rate z = F/(m g), as the simulator checks it) and the physical one (the
+real loads at the vehicle's deceleration with the road loads); grip in the latter
+only, as in the reduction. The objective is the chemical power stored in the battery,
 E I(P_bus), with P_bus the sum over units of r eta_t v eta(n, -kappa r) through
 the bilinear efficiency map (``casadi.interpolant('linear')``, inputs clamped
 to the map as :func:`blendopt.physics.powertrain.efficiency` does).
@@ -141,8 +143,11 @@ class PointNLP:
         g_eq = [ff1 + ff2 + front_regen + rear_regen - demand]
         g_le = []  # every entry <= 0 [N] (battery [W])
         ideal_v = None
+        def annex5_loads(decel):  # R13H Annex 5: static + z h P/l at the brakes' rate, no aero
+            return (w * b_cg + m * decel * h) / l, (w * a_cg - m * decel * h) / l
+
         for physical, decel in ((False, demand / m), (True, (demand + road) / m)):
-            fz1, fz2 = loads(decel)
+            fz1, fz2 = loads(decel) if physical else annex5_loads(decel)
             rate = decel / g
             if physical:  # grip at the real load transfer only; the ECE rules in both conventions
                 g_le += [f1 + d_hi - mu * fz1, f2 + d_lo - mu * fz2]

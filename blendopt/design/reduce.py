@@ -15,11 +15,12 @@ the axles becomes a bound on the front force F1 (the rear carries F - F1):
   on the regulation's range of z or, with ``stability_margin = "every"``, at
   every deceleration.
 
-The axle loads are evaluated twice, at the brakes' braking rate (the
-regulation's z) and at the vehicle's deceleration with the road loads
-(F + R)/m (the physical load transfer), and every ECE R13H rule must hold at both: the
-two differ by R/(m g), 0.01-0.05 g, and a table valid under both is valid
-whichever convention the simulator counts with. Grip is a physical limit and
+Every ECE R13H rule must hold in two frames: the regulation's (R13H Annex 5:
+axle loads static + z h P/l, no aero, at the brakes' braking rate z_b, as the
+simulator checks it, :func:`blendopt.physics.braking.regulation_loads_n`) and the
+physical one (the real loads with aero and the drag moment at the vehicle's
+deceleration with the road loads, (F + R)/m): the rates differ by R/(m g),
+0.01-0.05 g, and a table valid in both is valid whichever convention is counted. Grip is a physical limit and
 is evaluated at the physical load transfer only (as the simulator counts it). The stability rule applies
 where either rate lies in its range.
 
@@ -42,6 +43,7 @@ from blendopt.errors import BlendoptError
 from blendopt.params import DriveUnit, EceR13H
 from blendopt.physics import battery as bat
 from blendopt.physics import powertrain as ptm
+from blendopt.physics.braking import regulation_loads_n
 from blendopt.physics.vehicle import VehicleModel
 
 ARCHITECTURES = ("series", "parallel")
@@ -289,7 +291,9 @@ def reduce_points(problem, spec: DesignSpec, decel_g, speed_mps, soc, mu,
     lo = np.zeros(n)
     target = np.zeros(n)
     for physical, rate in ((False, z_b), (True, z_v)):
-        fz1, fz2 = model.axle_loads_n(rate * g, v)
+        # the regulation's frame: R13H Annex 5 loads (static + z h P/l, no aero) at the brakes' rate, as the
+        # simulator checks it; the physical frame: the real loads (aero, drag moment) at the car's deceleration
+        fz1, fz2 = model.axle_loads_n(rate * g, v) if physical else regulation_loads_n(model, rate)
         if physical:  # grip: the tyres see the real load transfer (deceleration with the road loads)
             hi = np.minimum(hi, m_ * fz1)
             lo = np.maximum(lo, demand - m_ * fz2)

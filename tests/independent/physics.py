@@ -18,9 +18,10 @@ everything itself. Equations:
   0.1)/0.85 (at least 0.2) while z_b < 0.1 + 0.85 x 0.6. ``conventions`` picks where the rules are applied:
   "brake" (the regulation's form above), "vehicle" (at the vehicle's real deceleration with the physical
   loads) and "brake_aero" (at z_b with the physical load function: downforce and the drag's pitching moment
-  but not the drag's share of the deceleration). The package states (``blendopt/design/reduce.py``
-  docstring) that its tables meet the rules at both of its conventions, ("brake_aero", "vehicle"): the
-  certificate is checked against that problem, the cells against the regulation's form;
+  but not the drag's share of the deceleration: what the package used before its design revision 9). The
+  package states (``blendopt/design/reduce.py`` docstring) that its tables meet the rules at both of its
+  conventions, ("brake", "vehicle"): the certificate is checked against that problem, the cells against the
+  regulation's form;
 * motors (section 3.3): per motor, regen torque at most min(T_peak, P_peak/omega) up to the speed limit (zero
   above it), ramped linearly to zero from the fade-start speed down to the cut-off; motor speed
   n = v i / r; a unit's tyre force r_u gives each of its ``count`` motors the torque r_u r eta_t/(i count)

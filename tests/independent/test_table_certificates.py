@@ -65,7 +65,7 @@ CASES = {"urban_fwd-series": ("urban_fwd", "series", "grid", URBAN),
          "sc19-parallel-robust": ("sc19", "parallel", "robust", SC19)}
 RULE_TOL_N = 1.0
 SAMPLE = 16          # cells per table for the brute-force search
-PACKAGE_CONVENTIONS = ("brake_aero", "vehicle")   # what blendopt/design/reduce.py states its tables meet
+PACKAGE_CONVENTIONS = ("brake", "vehicle")   # what blendopt/design/reduce.py states its tables meet
 REGULATION = ("brake",)                           # ECE R13H Annex 5's own form
 
 
@@ -105,15 +105,6 @@ def audit(car, table, arch, cells, conventions=PACKAGE_CONVENTIONS, margins=True
     best = np.array([brute_force(car, arch, z[i], v[i], s[i], mu[i], conventions,
                                  margins_from_meta(table, int(i), car) if margins else None)[0] for i in cells])
     return best, bound_w(table)[cells], table.stored_power_w.ravel()[cells]
-
-
-def downforce_explains(car, table, chk):
-    """Per checked cell: how far the downforce (ignored by the regulation's loads) moves the ECE band [N]."""
-    z, v, s, mu, f = cell_points(table)
-    v = v[chk.index]
-    F = f[chk.index].sum(axis=1)
-    k = np.maximum(car.k0 + (F / (car.m * car.g) - car.c0) / car.c1, car.k_range[0])
-    return k * car.downforce(v) + 1e-9
 
 
 # ---------------------------------------------------------------------------
@@ -165,17 +156,12 @@ def test_every_feasible_cell_meets_every_rule(tables, key):
             assert w <= RULE_TOL_N, (key, rule, w)
     print(f"{key}: {chk.index.size} feasible cells, worst violation per rule [N]: "
           + ", ".join(f"{k} {w:.2g}" for k, w in worst.items()))
-    if car.k_down == 0.0:
-        assert max(worst["ece_front"], worst["ece_rear"]) <= RULE_TOL_N, (key, worst)
-    else:
-        # The SC19 table meets R13H with the downforce counted in the axle loads (the package's convention),
-        # not in the regulation's static form: every excess must be what the downforce explains (k x L).
-        room = downforce_explains(car, table, chk)
-        for rule in ece:
-            assert np.all(chk.violation_n[rule] <= room + RULE_TOL_N), (key, rule, worst[rule])
-        # and with the physical loads at the real deceleration, nothing is broken
-        phys = check_cells(car, table, arch, ("vehicle",)).worst()
-        assert max(phys["ece_front"], phys["ece_rear"]) <= RULE_TOL_N, phys
+    # R13H in the regulation's own form (Annex 5 loads, no aero), and with the physical loads at the real
+    # deceleration. (Before design revision 9 the SC19 table broke the regulation's front minimum-rate cap by
+    # up to 258 N at 12 cells: its "braking rate" frame counted the downforce in the loads.)
+    assert max(worst["ece_front"], worst["ece_rear"]) <= RULE_TOL_N, (key, worst)
+    phys = check_cells(car, table, arch, ("vehicle",)).worst()
+    assert max(phys["ece_front"], phys["ece_rear"]) <= RULE_TOL_N, phys
 
 
 @pytest.mark.parametrize("key", CASES)

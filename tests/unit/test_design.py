@@ -352,3 +352,28 @@ def test_cli_design_bad_input_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("blendopt: error") == 3 and "Traceback" not in err
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("parent", ["urban_fwd", "sc19"])
+def test_ece_band_is_the_regulations_annex_5_at_the_brakes_rate(parent):
+    # R13H Annex 5: N1 = P (b + z h)/l at the brakes' rate z = F/(m g), no aero. An independent checker
+    # found the band built with the physical loads (drag moment, downforce) at z: at 0.83 g and 164.8 km/h
+    # the stability floor lay 146 N below the regulation's. By hand: floor >= F (b + z h)/l where
+    # 0.15 <= z <= 0.8, ceiling <= k(z) N1 with k(z) = 0.2 + (z - 0.1)/0.85 (not below 0.2) for z <= 0.61.
+    from blendopt.design.reduce import reduce_points
+
+    problem = load_problem(parent)
+    spec = DesignSpec.from_problem(problem, "series")
+    st = problem.vehicle.load_states[problem.vehicle.design_load_state]
+    m, g, l, a, h = st.mass_kg, problem.environment.gravity_mps2, problem.vehicle.wheelbase_m, st.cg_to_front_axle_m, st.cg_height_m
+    z_d = np.repeat([0.12, 0.2, 0.3, 0.45, 0.6, 0.7, 0.81, 0.83, 0.86], 3)
+    v = np.tile([10.0, 30.0, 164.8 / 3.6], 9)
+    r = reduce_points(problem, spec, z_d, v, 0.5, 1.5)
+    z = r.demand_n / (m * g)
+    n1 = m * g * (l - a + z * h) / l
+    stab = (z >= 0.15) & (z <= 0.8)
+    assert np.all(np.where(stab, r.f1_lo_n - r.demand_n * n1 / (m * g), 0.0) >= -1e-6)
+    k = np.maximum(0.2 + (z - 0.1) / 0.85, 0.2)
+    cap = np.where(z <= 0.1 + 0.85 * 0.6, k * n1, np.inf)
+    assert np.all(r.f1_hi_n <= cap + 1e-6)
+    assert stab.sum() >= 15 and np.isfinite(cap).sum() >= 9
