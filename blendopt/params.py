@@ -761,7 +761,9 @@ class DesignParams:
     every deceleration (today's heuristics). ``fade_cap_n`` caps the total regen
     force (the deceleration dip if regen drops out); ``series_fade_cap = false``
     lifts it for the series architecture. ``robust_min_mu`` is the lowest grip
-    the robust table (no grip axis) is valid for.
+    the robust table (no grip axis) is valid for. ``drivability_weight_w_per_n2``
+    > 0 smooths the series tables' regen surfaces after certification
+    (:func:`blendopt.design.smooth.smooth_table`; parallel tables are not smoothed).
     """
 
     decel_step_g: float = quantity("g", 0.0, 0.5, lo_open=True, doc="deceleration axis step")
@@ -778,7 +780,9 @@ class DesignParams:
     backoff: bool = True
     check_points: int = quantity("-", 0, 10_000_000, integer=True, default=100_000,
                                  doc="random off-grid points the checker evaluates")
-    drivability_weight: float = quantity("-", 0.0, 1e6, default=0.0, doc="weight of the cell-to-cell jump penalty")
+    drivability_weight_w_per_n2: float = quantity(
+        "W/N^2", 0.0, 1e6, default=0.0,
+        doc="drivability smoothing: weight of the squared regen steps between neighbouring cells (series tables)")
 
     def __post_init__(self) -> None:
         _validate_quantities(self)

@@ -126,7 +126,7 @@ KEYS: dict[type, tuple[Key, ...]] = {
                        _k("friction_gain_g_per_n", "friction_slope_g_per_kgf", "g/kgf", 1.0 / KGF_N)),
     LapSimParams: (_k("driver_factor"), _k("race_distance_m", "race_distance_km", "km", 1e3)),
     DesignParams: (_k("decel_step_g"), _k("decel_max_g"), _k("robust_min_mu"), _k("fade_cap_n"), _k("gap_tol_w"),
-                   _k("gap_tol_rel"), _k("check_points"), _k("drivability_weight")),
+                   _k("gap_tol_rel"), _k("check_points"), _k("drivability_weight_w_per_n2")),
 }
 
 

@@ -575,7 +575,7 @@ def _tightening_meta(tight: Tightening) -> dict:
 
 
 def design_table(problem, architecture: str, kind: str = "grid", *, solver: str = "auto", backoff: bool | None = None,
-                 check_points: int | None = None, progress=None, smoothing_w_per_n2: float = 0.0,
+                 check_points: int | None = None, progress=None, smoothing_w_per_n2: float | None = None,
                  **spec_overrides) -> LookupTable:
     """Design, certify and check the optimal table of ``problem`` for an architecture.
 
@@ -594,9 +594,10 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
         Random off-grid points of the checker (default: ``[design] check_points``).
     progress : callable, optional
         ``progress(k)`` as NLP points are solved.
-    smoothing_w_per_n2 : float
+    smoothing_w_per_n2 : float, optional
         Drivability smoothing weight [W/N^2] (series only; 0: none): the certified table's regen
-        surfaces are smoothed afterwards by :func:`blendopt.design.smooth.smooth_table`.
+        surfaces are smoothed afterwards by :func:`blendopt.design.smooth.smooth_table`. Default:
+        ``[design] drivability_weight_w_per_n2`` for a series table, none for a parallel one.
     **spec_overrides
         Fields of :class:`~blendopt.design.reduce.DesignSpec` (``stability_margin``, ``series_fade_cap``...).
 
@@ -611,6 +612,8 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
     d = problem.design
     backoff = d.backoff if backoff is None else backoff
     check_points = d.check_points if check_points is None else check_points
+    if smoothing_w_per_n2 is None:
+        smoothing_w_per_n2 = d.drivability_weight_w_per_n2 if architecture == "series" else 0.0
     axes = design_axes(problem, spec)
     z, v, s, mu = grid_points(axes, spec)
     nlp = None

@@ -60,3 +60,32 @@ def test_design_table_option_smooths(table):
     s = design_table(pb, "series", "grid", check_points=2000, smoothing_w_per_n2=0.05)  # as the fixture
     assert s.meta["smoothing"]["weight_w_per_n2"] == 0.05
     np.testing.assert_allclose(s.values, smooth_table(pb, t, 0.05, check_points=0).values, atol=1e-3)
+
+
+def test_problem_option_smooths_series_tables_only(table):
+    # [design] drivability_weight_w_per_n2 is the default weight: series tables are smoothed, parallel not
+    import dataclasses
+
+    pb, t = table
+    opt = dataclasses.replace(pb, design=dataclasses.replace(pb.design, drivability_weight_w_per_n2=0.05))
+    s = design_table(opt, "series", "grid", check_points=2000)
+    assert s.meta["smoothing"]["weight_w_per_n2"] == 0.05
+    assert roughness_n(s.values[..., s.output_index("regen_front_n")]) < roughness_n(t.values[..., t.output_index("regen_front_n")])
+    assert "smoothing" not in design_table(opt, "parallel", "grid", check_points=0).meta
+    assert "smoothing" not in t.meta  # weight 0 by default
+
+
+def test_problem_file_key_has_its_unit(tmp_path):
+    from blendopt.errors import ProblemError
+    from blendopt.problem import load_problem
+    from tests.unit.test_design import coarse
+
+    assert coarse(tmp_path, "urban_fwd").design.drivability_weight_w_per_n2 == 0.0
+    text = (tmp_path / "coarse_urban_fwd.toml").read_text()
+    good = tmp_path / "good.toml"
+    good.write_text(text.replace("[design]", "[design]\ndrivability_weight_w_per_n2 = 0.01"))
+    assert load_problem(str(good)).design.drivability_weight_w_per_n2 == 0.01
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("[design]", "[design]\ndrivability_weight_w_per_n2 = -1"))
+    with pytest.raises(ProblemError, match="drivability_weight_w_per_n2.*W/N\\^2"):
+        load_problem(str(bad))
