@@ -3,6 +3,7 @@ locking at speed (road load in the balance), the rear-first and front-first orde
 regulation's utilisation of an unloaded axle, a step regen taper and the battery scaling of regen capacity."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -135,3 +136,157 @@ def test_battery_scaling_fits_the_charge_power_and_keeps_the_axle_ratio():
     np.testing.assert_allclose(sf / front, sr / rear, rtol=1e-12)
     assert sf[~binding][0] == front[~binding][0] and sr[~binding][0] == rear[~binding][0]
     assert np.all(sf[binding] < front[binding])
+
+
+# --- two different drive units on one axle (the several-units branch of axle_electrical_power_w) -------------
+# Synthetic: motor A (1 x, gear 10, eta_t 0.95, flat map 0.90) and motor B (2 x, gear 8, eta_t 0.90, flat map
+# 0.80) on the front axle, r = 0.3 m. Flat maps make every DC power a closed form: a tyre force F_k on unit k
+# at v gives P = F_k v / (eta_t eta_m) in traction and F_k v eta_t eta_m in regeneration.
+R_W = 0.3
+
+
+def _flat_map(eta):
+    from blendopt.params import EfficiencyMap
+
+    return EfficiencyMap(speed_rpm=np.array([0.0, 20000.0]), torque_nm=np.array([-400.0, 400.0]),
+                         eta=np.full((2, 2), eta))
+
+
+def _two_unit_axle(rear=False):
+    from blendopt.params import DriveUnit, Motor, Powertrain
+
+    ma = Motor(name="a", peak_torque_nm=200.0, peak_power_w=50e3, max_speed_rpm=12000.0, regen_peak_torque_nm=100.0,
+               regen_peak_power_w=30e3, regen_cutoff_rpm=500.0, regen_fade_start_rpm=1000.0, efficiency=_flat_map(0.9))
+    mb = Motor(name="b", peak_torque_nm=150.0, peak_power_w=36e3, max_speed_rpm=11000.0, regen_peak_torque_nm=80.0,
+               regen_peak_power_w=20e3, regen_cutoff_rpm=500.0, regen_fade_start_rpm=1000.0, efficiency=_flat_map(0.8))
+    units = (DriveUnit(axle="front", motor=ma, count=1, gear_ratio=10.0, transmission_efficiency=0.95),
+             DriveUnit(axle="front", motor=mb, count=2, gear_ratio=8.0, transmission_efficiency=0.90))
+    if rear:
+        units = units + (DriveUnit(axle="rear", motor=ma, count=1, gear_ratio=10.0, transmission_efficiency=0.95),)
+    return Powertrain(units=units, wheel_radius_m=R_W)
+
+
+# at v = 10 m/s: motor A turns at 10/0.3*10 = 333.3 rad/s, motor B at 266.7 rad/s (both above the fade start)
+# regen:    A min(100, 30e3/333.3 = 90) = 90 N m,   F_A = 1 x 90 x 10/(0.95 x 0.3) = 3157.89 N
+#           B min(80, 20e3/266.7 = 75) = 75 N m,    F_B = 2 x 75 x 8/(0.90 x 0.3) = 4444.44 N
+# traction: A min(200, 50e3/333.3 = 150) = 150 N m, F_A = 150 x 10 x 0.95/0.3 = 4750 N
+#           B min(150, 36e3/266.7 = 135) = 135 N m, F_B = 2 x 135 x 8 x 0.90/0.3 = 6480 N
+V10 = 10.0
+REGEN_LIM = (90 * 10 / (0.95 * R_W), 2 * 75 * 8 / (0.90 * R_W))
+TRACTION_LIM = (150 * 10 * 0.95 / R_W, 2 * 135 * 8 * 0.90 / R_W)
+
+
+def test_two_units_force_limits_by_hand():
+    """The axle's force limits are the sums of the two units' limits worked out above."""
+    from blendopt.physics import powertrain as pt_mod
+
+    pt = _two_unit_axle()
+    assert float(pt_mod.regen_force_limit_n(pt, "front", V10)) == pytest.approx(sum(REGEN_LIM), rel=1e-12)
+    assert float(pt_mod.traction_force_limit_n(pt, "front", V10)) == pytest.approx(sum(TRACTION_LIM), rel=1e-12)
+    assert float(pt_mod.regen_force_limit_n(pt, "rear", V10)) == 0.0
+
+
+def test_two_units_share_the_force_in_proportion_to_their_limits():
+    """Regen and traction at 10 m/s, as an array with both signs: the force is shared F_k = F lim_k/sum(lim)
+    with the regen limits for F < 0 and the traction limits for F > 0; the DC power is the units' closed
+    forms summed (regen negative)."""
+    from blendopt.physics import powertrain as pt_mod
+
+    pt = _two_unit_axle()
+    f = np.array([-3000.0, 2000.0, -7000.0, 9000.0])
+    got = pt_mod.axle_electrical_power_w(pt, "front", f, np.full(4, V10))
+
+    def by_hand(force):
+        lim = REGEN_LIM if force < 0 else TRACTION_LIM
+        shares = [x / sum(lim) for x in lim]
+        etas = (0.95 * 0.9, 0.90 * 0.8)
+        if force < 0:
+            return sum(force * s * V10 * e for s, e in zip(shares, etas, strict=True))
+        return sum(force * s * V10 / e for s, e in zip(shares, etas, strict=True))
+
+    np.testing.assert_allclose(got, [by_hand(x) for x in f], rtol=1e-12)
+    assert got[0] < 0 < got[1]
+    # a scalar force gives a scalar (0-d) power with the same value
+    assert float(pt_mod.axle_electrical_power_w(pt, "front", -3000.0, V10)) == pytest.approx(by_hand(-3000.0),
+                                                                                            rel=1e-12)
+    # no unit on the rear axle: no power, in the broadcast shape of force and speed
+    np.testing.assert_array_equal(pt_mod.axle_electrical_power_w(pt, "rear", f, V10), np.zeros(4))
+
+
+def test_two_units_share_equally_where_neither_has_a_limit():
+    """Below both cut-offs (1 m/s: A at 318 rpm, B at 255 rpm, cut-off 500 rpm) neither unit can regenerate,
+    and above both speed limits (45 m/s: A at 14324 > 12000 rpm, B at 11459 > 11000 rpm) neither can drive:
+    a demanded force is then split equally (1/2 each), P = F/2 v (eta_A + eta_B) in regen and
+    F/2 v (1/eta_A + 1/eta_B) in traction (eta_k = eta_t eta_m of unit k)."""
+    from blendopt.physics import powertrain as pt_mod
+
+    pt = _two_unit_axle(rear=True)
+    assert float(pt_mod.regen_force_limit_n(pt, "front", 1.0)) == 0.0
+    assert float(pt_mod.traction_force_limit_n(pt, "front", 45.0)) == 0.0
+    ea, eb = 0.95 * 0.9, 0.90 * 0.8
+    got = pt_mod.axle_electrical_power_w(pt, "front", np.array([-500.0, 800.0]), np.array([1.0, 45.0]))
+    np.testing.assert_allclose(got, [-500.0 / 2 * 1.0 * (ea + eb), 800.0 / 2 * 45.0 * (1 / ea + 1 / eb)], rtol=1e-12)
+    # the rear axle has one unit: its own closed form, F v eta_t eta_m (flat map), whatever the limits
+    np.testing.assert_allclose(pt_mod.axle_electrical_power_w(pt, "rear", -500.0, 10.0), -500.0 * 10.0 * ea,
+                               rtol=1e-12)
+
+
+# --- road loads and axle loads with every aerodynamic term on, at speed and on a slope ----------------------
+# The urban car (m 1500 kg, a 1.25, b 1.45, h 0.6, l 2.7) with C_x 0.4, S 2.0 m^2, C_z S 1.5 m^2 (30 % front),
+# drag acting at 0.45 m, f = 0.012 + 4e-6 V^2; rho 1.2, g 9.81. At 20 m/s: q = 1/2 1.2 400 = 240 Pa, drag
+# 240 x 0.4 x 2.0 = 192 N, downforce 240 x 1.5 = 360 N (108 front, 252 rear), f = 0.012 + 4e-6 x 400 = 0.0136.
+def _aero_car(urban):
+    veh = urban.vehicle
+    aero = dataclasses.replace(veh.aero, drag_coefficient=0.4, frontal_area_m2=2.0, downforce_area_m2=1.5,
+                               downforce_front_share=0.3, drag_height_m=0.45)
+    rr = dataclasses.replace(veh.rolling_resistance, f0=0.012, k_s2pm2=4e-6)
+    return VehicleModel(dataclasses.replace(veh, aero=aero, rolling_resistance=rr), urban.environment, "laden")
+
+
+def test_road_loads_with_downforce_and_speed_dependent_rolling(urban):
+    """Drag, downforce and road load at 20 m/s and 5 % uphill / downhill by hand (eqs. 1.4, 3.1-3.3):
+    R = drag + f (W cos a + C_z q) + W sin a; at standstill only the grade remains."""
+    m = _aero_car(urban)
+    w = 1500 * 9.81
+    assert float(m.dynamic_pressure_pa(20.0)) == pytest.approx(240.0, rel=1e-12)
+    assert float(m.drag_n(20.0)) == pytest.approx(192.0, rel=1e-12)
+    df, dr = m.downforce_n(20.0)
+    assert (float(df), float(dr)) == (pytest.approx(108.0, rel=1e-12), pytest.approx(252.0, rel=1e-12))
+    for slope in (0.05, -0.05):
+        a = math.atan(slope)
+        rolling = 0.0136 * (w * math.cos(a) + 360.0)
+        assert float(m.rolling_resistance_n(20.0, a)) == pytest.approx(rolling, rel=1e-12)
+        assert float(m.road_load_n(20.0, a)) == pytest.approx(192.0 + rolling + w * math.sin(a), rel=1e-12)
+        assert float(m.road_load_n(0.0, a)) == pytest.approx(w * math.sin(a), rel=1e-12)
+        assert float(m.rolling_resistance_n(0.0, a)) == pytest.approx(0.0, abs=1e-9)
+        # a 2000 N tyre brake force decelerates by (F + R)/m (eq. 1.4)
+        assert float(m.decel_from_brake_force(2000.0, 20.0, a)) == pytest.approx(
+            (2000.0 + 192.0 + rolling + w * math.sin(a)) / 1500.0, rel=1e-12)
+
+
+def test_axle_loads_with_downforce_drag_moment_and_grade(urban):
+    """Moments about each contact patch at 20 m/s, 3 m/s^2, 5 % downhill: F_z1 = (W (b cos a - h sin a)
+    + m d h - D h_D)/l + L_f (a < 0 downhill moves load forward) and F_z2 likewise; the two sum to
+    W cos a + C_z q."""
+    m = _aero_car(urban)
+    w, d, a = 1500 * 9.81, 3.0, math.atan(-0.05)
+    fz1, fz2 = m.axle_loads_n(d, 20.0, a)
+    by_hand_1 = (w * (B * math.cos(a) - H * math.sin(a)) + 1500 * d * H - 192.0 * 0.45) / L + 108.0
+    by_hand_2 = (w * (A * math.cos(a) + H * math.sin(a)) - 1500 * d * H + 192.0 * 0.45) / L + 252.0
+    assert float(fz1) == pytest.approx(by_hand_1, rel=1e-12)
+    assert float(fz2) == pytest.approx(by_hand_2, rel=1e-12)
+    assert float(fz1 + fz2) == pytest.approx(w * math.cos(a) + 360.0, rel=1e-12)
+
+
+def test_brake_force_demand_on_a_slope_and_where_road_loads_suffice(urban):
+    """The issue's steady 50 km/h down 6 % of the urban car needs W sin a - f W cos a - drag = 658 N of
+    braking at z = 0; on the level at 0.3 g it is m g z - R; a demand the road loads exceed needs none."""
+    m = VehicleModel.from_problem(urban, "laden")
+    w, v, a = 1500 * 9.81, 50 / 3.6, math.atan(-0.06)
+    drag = 0.5 * 1.2 * 0.3 * 2.2 * v * v
+    need = -w * math.sin(a) - 0.01 * w * math.cos(a) - drag
+    assert need == pytest.approx(658.0, abs=0.5)
+    assert float(m.brake_force_demand_n(0.0, v, a)) == pytest.approx(need, rel=1e-12)
+    assert float(m.brake_force_demand_n(0.3, v)) == pytest.approx(w * 0.3 - 0.01 * w - drag, rel=1e-12)
+    # 0.005 g at 100 km/h: drag (510 N) + rolling (147 N) exceed m g z = 73.6 N: no brake force, exactly
+    np.testing.assert_array_equal(m.brake_force_demand_n(np.array([0.005, 0.0]), 100 / 3.6), [0.0, 0.0])
