@@ -290,3 +290,88 @@ def test_brake_force_demand_on_a_slope_and_where_road_loads_suffice(urban):
     assert float(m.brake_force_demand_n(0.3, v)) == pytest.approx(w * 0.3 - 0.01 * w - drag, rel=1e-12)
     # 0.005 g at 100 km/h: drag (510 N) + rolling (147 N) exceed m g z = 73.6 N: no brake force, exactly
     np.testing.assert_array_equal(m.brake_force_demand_n(np.array([0.005, 0.0]), 100 / 3.6), [0.0, 0.0])
+
+
+# --- a toy R-int pack with every limit reachable, by hand -----------------------------------------------------
+# 100 s x 2 p cells of 3 Ah, 0.05 ohm: pack R = 0.05 x 100/2 = 2.5 ohm, capacity 6 Ah = 21600 A s. Cell OCV
+# 3.2 / 3.7 / 4.1 V at SoC 0.1 / 0.5 / 0.9 (pack 320 / 370 / 410 V, clamped outside). Cell window 3.0-4.2 V
+# (pack 300-420 V); cell currents 16 A charge, 10 A discharge (pack 32 A, 20 A). Regen tapers 0.8 -> 0.9,
+# no discharge at or below 0.2.
+def _toy_pack(**over):
+    from blendopt.params import Battery, OcvCurve
+
+    kw = dict(cells_series=100, cells_parallel=2, cell_capacity_ah=3.0, cell_nominal_voltage_v=3.7,
+              cell_resistance_ohm=0.05, cell_max_voltage_v=4.2, cell_min_voltage_v=3.0,
+              cell_max_charge_current_a=16.0, cell_max_discharge_current_a=10.0,
+              ocv=OcvCurve(soc=np.array([0.1, 0.5, 0.9]), ocv_v=np.array([3.2, 3.7, 4.1])),
+              regen_full_below_soc=0.8, regen_max_soc=0.9, discharge_min_soc=0.2)
+    kw.update(over)
+    return Battery(**kw)
+
+
+# SoC:             0.05 (clamped) 0.3      0.5      0.85               0.95 (clamped)
+# E [V]:           320            345      370      405                410
+# charge: i [A]    32 (current)   30 (V)   20 (V)   6 (V) x taper 0.5  0 (taper)
+#         P=(E+Ri)i 12800         12600    8400     3 x 412.5=1237.5   0
+TOY_SOC = np.array([0.05, 0.3, 0.5, 0.85, 0.95])
+TOY_OCV = np.array([320.0, 345.0, 370.0, 405.0, 410.0])
+TOY_CHARGE_W = np.array([12800.0, 12600.0, 8400.0, 1237.5, 0.0])
+
+
+def test_toy_pack_ocv_and_charge_limits_by_hand():
+    """Pack OCV (linear between nodes, clamped outside) and the charge power at the current, voltage and
+    taper limits, vectorised and per SoC (ScalarPack); a pack charge-power limit of 10 kW cuts the first two."""
+    b = _toy_pack()
+    pack = bat.ScalarPack(b)
+    np.testing.assert_allclose(bat.ocv_v(b, TOY_SOC), TOY_OCV, rtol=1e-12)
+    np.testing.assert_allclose([pack.ocv_v(s) for s in TOY_SOC], TOY_OCV, rtol=1e-12)
+    assert pack.ocv_v(0.1) == pytest.approx(320.0) and pack.ocv_v(0.9) == pytest.approx(410.0)
+    np.testing.assert_allclose(bat.max_charge_current_a(b, TOY_SOC), [32.0, 30.0, 20.0, 3.0, 0.0], rtol=1e-12,
+                               atol=1e-12)
+    np.testing.assert_allclose(bat.max_charge_power_w(b, TOY_SOC), TOY_CHARGE_W, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose([pack.max_charge_power_w(s) for s in TOY_SOC], TOY_CHARGE_W, rtol=1e-12, atol=1e-9)
+    capped = _toy_pack(pack_max_charge_power_w=10e3)
+    expect = np.minimum(TOY_CHARGE_W, 10e3)
+    np.testing.assert_allclose(bat.max_charge_power_w(capped, TOY_SOC), expect, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose([bat.ScalarPack(capped).max_charge_power_w(s) for s in TOY_SOC], expect, rtol=1e-12,
+                               atol=1e-9)
+    # a step taper at 0.9: full current (6 A at the voltage limit) at 0.85, P = (405 + 15) 6 = 2520 W; none at 0.9
+    step = _toy_pack(regen_full_below_soc=0.9)
+    np.testing.assert_allclose(bat.max_charge_power_w(step, np.array([0.85, 0.9])), [2520.0, 0.0], rtol=1e-12)
+    assert bat.ScalarPack(step).max_charge_power_w(0.85) == pytest.approx(2520.0, rel=1e-12)
+    assert bat.ScalarPack(step).max_charge_power_w(0.9) == 0.0
+
+
+def test_toy_pack_discharge_limits_by_hand():
+    """Discharge: at 0.3 the voltage floor binds, i = (345 - 300)/2.5 = 18 A, P = 300 x 18 = 5400 W; at 0.8
+    (E 400 V) the 20 A current limit, P = (400 - 50) 20 = 7000 W; none at or below 0.2. With a 1.0 V cell
+    floor and 1000 A cells the power maximum binds: i = E/(2R) = 80 A, P = E^2/(4R) = 16000 W; a 6 kW pack
+    limit caps the 7000 W."""
+    b = _toy_pack()
+    pack = bat.ScalarPack(b)
+    soc = np.array([0.15, 0.2, 0.3, 0.8])
+    expect = np.array([0.0, 0.0, 5400.0, 7000.0])
+    np.testing.assert_allclose(bat.max_discharge_power_w(b, soc), expect, rtol=1e-12)
+    np.testing.assert_allclose([pack.max_discharge_power_w(s) for s in soc], expect, rtol=1e-12)
+    assert pack.max_discharge_power_w(0.2001) > 0.0 and float(bat.max_discharge_power_w(b, 0.2001)) > 0.0
+    wide = _toy_pack(cell_min_voltage_v=1.0, cell_max_discharge_current_a=1000.0)
+    assert float(bat.max_discharge_power_w(wide, 0.8)) == pytest.approx(16000.0, rel=1e-12)
+    assert bat.ScalarPack(wide).max_discharge_power_w(0.8) == pytest.approx(16000.0, rel=1e-12)
+    capped = _toy_pack(pack_max_discharge_power_w=6e3)
+    np.testing.assert_allclose(bat.max_discharge_power_w(capped, soc), [0.0, 0.0, 5400.0, 6000.0], rtol=1e-12)
+    assert bat.ScalarPack(capped).max_discharge_power_w(0.8) == pytest.approx(6000.0, rel=1e-12)
+
+
+def test_toy_pack_current_for_power_and_step_by_hand():
+    """At SoC 0.5 (E 370 V, R 2.5 ohm) P = (E - R I) I: 6400 W discharge is I = (370 - 270)/5 = 20 A; 8400 W
+    charge is I = (370 - 470)/5 = -20 A; 20 kW exceeds E^2/(4R) = 13690 W and gives I = E/(2R) = 74 A.
+    A 10 s step at 20 A takes 200 A s of 21600 A s, terminal 370 - 50 = 320 V, chemical power 370 x 20 W."""
+    b = _toy_pack()
+    pack = bat.ScalarPack(b)
+    for p, i in ((6400.0, 20.0), (-8400.0, -20.0), (20e3, 74.0), (0.0, 0.0)):
+        assert float(bat.current_for_power_a(b, 0.5, p)) == pytest.approx(i, rel=1e-12, abs=1e-12)
+        assert pack.current_for_power_a(0.5, p) == pytest.approx(i, rel=1e-12, abs=1e-12)
+    assert float(bat.terminal_voltage_v(b, 0.5, -20.0)) == pytest.approx(420.0, rel=1e-12)
+    soc_next, i, u, chem = bat.step(b, 0.5, 6400.0, 10.0)
+    assert float(soc_next) == pytest.approx(0.5 - 200.0 / 21600.0, rel=1e-12)
+    assert (float(i), float(u), float(chem)) == (pytest.approx(20.0), pytest.approx(320.0), pytest.approx(7400.0))
