@@ -375,3 +375,42 @@ def test_toy_pack_current_for_power_and_step_by_hand():
     soc_next, i, u, chem = bat.step(b, 0.5, 6400.0, 10.0)
     assert float(soc_next) == pytest.approx(0.5 - 200.0 / 21600.0, rel=1e-12)
     assert (float(i), float(u), float(chem)) == (pytest.approx(20.0), pytest.approx(320.0), pytest.approx(7400.0))
+
+
+def test_design_capacity_is_unlimited_on_driven_axles_only():
+    """inf on each driven axle, 0 on the other, in the broadcast shape of speed and SoC."""
+    from blendopt.physics.limits import DesignCapacity
+
+    for axles, expect in ((("front",), (np.inf, 0.0)), (("rear",), (0.0, np.inf)), (("front", "rear"), (np.inf,) * 2)):
+        f, r = DesignCapacity(axles)(np.array([1.0, 2.0, 3.0]), 0.5)
+        assert f.shape == r.shape == (3,)
+        assert np.all(f == expect[0]) and np.all(r == expect[1])
+    f, _ = DesignCapacity(("front",))(np.zeros((2, 1)), np.zeros(4))
+    assert f.shape == (2, 4)
+
+
+def test_regen_limits_of_the_two_unit_axle_and_the_toy_pack_by_hand():
+    """Front: units A and B above, rear: a unit A. At 10 m/s the motor limits are 7602.3 N front and 3157.9 N
+    rear; their DC power is F_k v eta_t eta_m summed: A 3157.9 x 10 x 0.855 = 27000 W, B 4444.4 x 10 x 0.72 =
+    32000 W, rear 27000 W, 86000 W in all. The toy pack at SoC 0.5 accepts 8400 W, so (flat maps: power
+    linear in force) both axles are scaled by 8400/86000; at 0.95 it accepts nothing; without a battery the
+    motor limits stand; at 1 m/s (below the cut-offs) there is nothing to scale."""
+    from blendopt.physics.limits import RegenLimits
+
+    pt = _two_unit_axle(rear=True)
+    front, rear = sum(REGEN_LIM), REGEN_LIM[0]
+    free = RegenLimits(pt, None)
+    np.testing.assert_allclose(free.motor_limits_n(V10), (front, rear), rtol=1e-12)
+    assert float(free.dc_power_w(front, rear, V10)) == pytest.approx(-86000.0, rel=1e-12)
+    # half the front limit: each unit runs at half its own, -(27000 + 32000)/2 W; the rear brakes 1000 N
+    assert float(free.dc_power_w(front / 2, 1000.0, V10)) == pytest.approx(-29500.0 - 1000.0 * 10 * 0.855, rel=1e-12)
+    np.testing.assert_array_equal(free.battery_limit_w(np.array([0.5, 0.9])), [np.inf, np.inf])
+    f, r = free(np.array([V10, V10]), 0.5)
+    np.testing.assert_allclose(f, front, rtol=1e-12)
+    np.testing.assert_allclose(r, rear, rtol=1e-12)
+    limited = RegenLimits(pt, _toy_pack())
+    np.testing.assert_allclose(limited.battery_limit_w(np.array([0.5, 0.95])), [8400.0, 0.0], atol=1e-9)
+    f, r = limited(np.array([V10, V10, 1.0]), np.array([0.5, 0.95, 0.5]))
+    np.testing.assert_allclose(f, [front * 8400 / 86000, 0.0, 0.0], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(r, [rear * 8400 / 86000, 0.0, 0.0], rtol=1e-9, atol=1e-9)
+    assert float(limited.total_n(V10, 0.5)) == pytest.approx((front + rear) * 8400 / 86000, rel=1e-9)
