@@ -414,3 +414,90 @@ def test_regen_limits_of_the_two_unit_axle_and_the_toy_pack_by_hand():
     np.testing.assert_allclose(f, [front * 8400 / 86000, 0.0, 0.0], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(r, [rear * 8400 / 86000, 0.0, 0.0], rtol=1e-9, atol=1e-9)
     assert float(limited.total_n(V10, 0.5)) == pytest.approx((front + rear) * 8400 / 86000, rel=1e-9)
+
+
+# --- braking at speed and the regulation's line, by hand (urban car laden; drag 0.5 x 1.2 x 0.66 v^2 at 0.6 m,
+# rolling 0.01 W) ----------------------------------------------------------------------------------------------
+W_URBAN = 1500 * 9.81
+
+
+def _drag(v):
+    return 0.5 * 1.2 * 0.3 * 2.2 * v * v
+
+
+def test_ideal_curve_at_speed_by_hand(urban):
+    """At 20 m/s and 0.5 g the brakes supply F = m g z - drag - f W and the loads are those at d = g z with
+    the drag moment: F_x1 = F (W b + m g z h - D h_D)/(l W); a 0.01 g demand at 30 m/s is met by the road
+    loads alone (0 N on both axles)."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    v, z = 20.0, 0.5
+    force = W_URBAN * z - _drag(v) - 0.01 * W_URBAN
+    share = (W_URBAN * B + 1500 * 9.81 * z * H - _drag(v) * 0.6) / L / W_URBAN
+    f1, f2 = braking.ideal_curve_n(laden, np.array([z, 0.01]), np.array([v, 30.0]))
+    np.testing.assert_allclose(f1, [force * share, 0.0], rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(f2, [force * (1 - share), 0.0], rtol=1e-12, atol=1e-9)
+
+
+def test_ideal_crossing_and_braking_efficiency_at_speed_by_hand(urban):
+    """Point A of a fixed share phi: phi W = F_z1(d) = (W b - D h_D)/l + m h d/l (loads sum to W without
+    downforce), so z* = (phi l - b + D h_D/W)/h; at standstill 0.900 g for the design 0.737; a share below
+    b/l = 0.537 never meets the ideal curve (NaN). Braking efficiency at 30 m/s on mu 0.5, front locking
+    first: phi (m d - R) = mu (A1 + m h d/l) with A1 = (W b - D h_D)/l, eta = (m d - R)/(mu W)."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    phi, v = 0.737, 30.0
+    assert float(braking.ideal_crossing_decel_g(laden, phi)) == pytest.approx((phi * L - B) / H, rel=1e-12)
+    d_h = _drag(v) * 0.6
+    assert float(braking.ideal_crossing_decel_g(laden, phi, v)) == pytest.approx(
+        (phi * L - B + d_h / W_URBAN) / H, rel=1e-12)
+    assert np.isnan(braking.ideal_crossing_decel_g(laden, 0.5))
+    mu, r = 0.5, _drag(v) + 0.01 * W_URBAN
+    a1, slope = (W_URBAN * B - d_h) / L, 1500 * H / L
+    d = (mu * a1 + phi * r) / (phi * 1500 - mu * slope)
+    assert float(braking.braking_efficiency(laden, phi, mu, v)) == pytest.approx((1500 * d - r) / (mu * W_URBAN),
+                                                                                rel=1e-12)
+
+
+def test_ece_limit_line_by_hand(urban):
+    """The minimum-rate line k(z) = 0.2 + (z - 0.1)/0.85 up to z_hi = 0.1 + 0.85 x 0.6 = 0.61: front force
+    k N1 with N1 = W (b + z h)/l, the rear the rest of z W; at 0.12 g k N1 exceeds z W (front takes all);
+    below 0.1 g (k at its floor 0.2) and above 0.61 g the line is not drawn (NaN)."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    z = np.array([0.05, 0.12, 0.3, 0.6, 0.62])
+    f1, f2 = braking.ece_limit_line_n(laden, urban.regulation, z)
+    k = 0.2 + (z - 0.1) / 0.85
+    n1 = W_URBAN * (B + z * H) / L
+    assert k[1] * n1[1] > z[1] * W_URBAN
+    np.testing.assert_allclose(f1[1:4], [z[1] * W_URBAN, k[2] * n1[2], k[3] * n1[3]], rtol=1e-12)
+    np.testing.assert_allclose(f2[1:4], z[1:4] * W_URBAN - f1[1:4], rtol=1e-12, atol=1e-9)
+    assert np.isnan(f1[0]) and np.isnan(f1[4]) and np.isnan(f2[0]) and np.isnan(f2[4])
+
+
+def test_bands_of_an_excess_profile():
+    """Runs of excess above tol, each with its first and last rate and its largest excess: a run at the start,
+    one in the middle, one at the end; a point at exactly tol is not a violation."""
+    z = np.round(np.arange(1, 10) * 0.1, 12)
+    excess = np.array([0.2, 0.1, 0.0, 0.05, 0.3, 0.2, 1e-3, 0.01, 0.02])
+    bands = braking._bands(z, excess, 1e-3)
+    assert bands == [
+        {"from_g": 0.1, "to_g": 0.2, "max_excess": 0.2, "at_g": 0.1},
+        {"from_g": 0.4, "to_g": 0.6, "max_excess": 0.3, "at_g": 0.5},
+        {"from_g": 0.8, "to_g": 0.9, "max_excess": 0.02, "at_g": 0.9},
+    ]
+    assert braking._bands(z, np.zeros(9), 1e-6) == []
+
+
+def test_ece_check_line_reaches_1_g(urban):
+    """With the stability rule extended to 1 g, a rear-biased line (phi 0.45, rear above front from 0 g on:
+    phi < b/l) is flagged from the grid's first rate, the step 0.001 g, to exactly 1.000 g, its largest excess
+    at 1 g: (1 - phi) z l/(a - z h) - phi z l/(b + z h) at z = 1."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    reg = dataclasses.replace(urban.regulation, stability_decel_range_g=(0.0, 1.0))
+    phi = 0.45
+    verdict = braking.ece_check_line(laden, reg, phi)
+    band = next(dict(b) for b in verdict.bands if dict(b)["rule"] == "stability")
+    assert band["from_g"] == pytest.approx(0.001, rel=1e-9) and band["to_g"] == pytest.approx(1.0, rel=1e-12)
+    excess = (1 - phi) * L / (A - H) - phi * L / (B + H)
+    assert band["max_excess"] == pytest.approx(excess, rel=1e-9) and band["at_g"] == pytest.approx(1.0)
+    assert not verdict.compliant and verdict.rule == "stability" and verdict.decel_g == pytest.approx(0.001)
+    coarse = braking.ece_check_line(laden, reg, phi, step_g=0.01)
+    assert dict(coarse.bands[0])["from_g"] == pytest.approx(0.01, rel=1e-9)
