@@ -501,3 +501,103 @@ def test_ece_check_line_reaches_1_g(urban):
     assert not verdict.compliant and verdict.rule == "stability" and verdict.decel_g == pytest.approx(0.001)
     coarse = braking.ece_check_line(laden, reg, phi, step_g=0.01)
     assert dict(coarse.bands[0])["from_g"] == pytest.approx(0.01, rel=1e-9)
+
+
+# --- the PMSM + inverter loss model (physics/machine.py) against its closed forms -----------------------------
+# Round constants: K_t 0.5 N m/A, R_ph 0.1 ohm, back-EMF 0.05 V/rpm (line rms), 4 pole pairs, L_d 0.1 mH,
+# L_q 0.2 mH, 100 W speed loss at 10000 rpm (40 % ~ n), V_0 1 V, r_0 0.01 ohm, f_sw t_sw 0.01, V_dc 400 V.
+def _pmsm(**over):
+    from blendopt.physics.machine import PmsmLossModel
+
+    kw = dict(torque_constant_nm_per_a=0.5, phase_resistance_ohm=0.1, back_emf_v_per_rpm=0.05, pole_pairs=4,
+              d_inductance_h=1e-4, q_inductance_h=2e-4, speed_loss_at_rated_w=100.0, rated_speed_rpm=10000.0,
+              speed_loss_linear_share=0.4, inverter_on_voltage_v=1.0, inverter_on_resistance_ohm=0.01,
+              inverter_switching_fraction=0.01, dc_voltage_v=400.0)
+    kw.update(over)
+    return PmsmLossModel(**kw)
+
+
+def test_pmsm_flux_linkage_gives_the_back_emf():
+    """psi_m omega_e is the phase peak back-EMF: x sqrt(3/2) it is the line rms, 0.05 V/rpm x n."""
+    from blendopt.physics import machine
+
+    psi = machine.flux_linkage_wb(_pmsm())
+    for n in (1000.0, 7000.0):
+        omega_e = n * 2 * math.pi / 60 * 4
+        assert psi * omega_e * math.sqrt(1.5) == pytest.approx(0.05 * n, rel=1e-12)
+    assert machine.flux_linkage_wb(_pmsm(pole_pairs=2)) == pytest.approx(2 * psi, rel=1e-12)
+
+
+def test_pmsm_phase_current_with_and_without_field_weakening():
+    """Below the voltage limit I = |T|/K_t, no d-current (1000 rpm: psi_lim = 400/sqrt(3)/omega_e = 0.551 Wb
+    against psi_m = 0.097 Wb). At 8000 rpm (psi_lim 0.0689 Wb < psi_m) the d-current puts the flux exactly on
+    the limit, (psi_m + L_d i_d)^2 + (L_q i_q)^2 = psi_lim^2 (peak values), and I^2 = I_q^2 + I_d^2. Past the
+    envelope (300 N m: L_q i_q alone exceeds psi_lim) i_d cancels the magnet flux, i_d = -psi_m/L_d."""
+    from blendopt.physics import machine
+
+    m = _pmsm()
+    psi_m = machine.flux_linkage_wb(m)
+    i, i_d = machine.phase_current_a(m, np.array([10.0, -10.0, 0.0]), 1000.0)
+    np.testing.assert_allclose(i, [20.0, 20.0, 0.0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(i_d, [0.0, 0.0, 0.0])
+    omega_e = 8000 * 2 * math.pi / 60 * 4
+    psi_lim = 400 / math.sqrt(3) / omega_e
+    assert psi_lim < psi_m
+    for torque in (10.0, -10.0, 0.0):
+        i, i_d = machine.phase_current_a(m, torque, -8000.0)
+        iq_peak = abs(torque) / 0.5 * math.sqrt(2)
+        id_peak = -float(i_d) * math.sqrt(2)
+        assert (psi_m + 1e-4 * id_peak) ** 2 + (2e-4 * iq_peak) ** 2 == pytest.approx(psi_lim ** 2, rel=1e-9)
+        assert float(i) ** 2 == pytest.approx((abs(torque) / 0.5) ** 2 + float(i_d) ** 2, rel=1e-12)
+    i, i_d = machine.phase_current_a(m, 300.0, 8000.0)
+    assert 2e-4 * 600 * math.sqrt(2) > psi_lim
+    assert float(i_d) == pytest.approx(psi_m / 1e-4 / math.sqrt(2), rel=1e-12)
+    assert float(i) == pytest.approx(math.hypot(600.0, float(i_d)), rel=1e-12)
+
+
+def test_pmsm_losses_by_hand():
+    """Copper 3 R I^2; speed loss 100 (0.4 x + 0.6 x^2), x = n/10000 (35 W at +-5000 rpm, 100 W at 10000);
+    inverter 3 (V_0 <|i|> + r_0 I^2) + 3 f_sw t_sw V_dc <|i|>, <|i|> = 2 sqrt(2)/pi I; the S1 heat budget
+    3 R (I_0^2 - I_r^2)."""
+    from blendopt.physics import machine
+
+    m = _pmsm()
+    assert float(machine.copper_loss_w(m, 20.0)) == pytest.approx(3 * 0.1 * 400, rel=1e-12)
+    np.testing.assert_allclose(machine.speed_loss_w(m, np.array([5000.0, -5000.0, 10000.0, 0.0])),
+                               [35.0, 35.0, 100.0, 0.0], rtol=1e-12)
+    mean_abs = 2 * math.sqrt(2) / math.pi * 20
+    expect = 3 * (1.0 * mean_abs + 0.01 * 400) + 3 * 0.01 * 400 * mean_abs
+    assert float(machine.inverter_loss_w(m, 20.0)) == pytest.approx(expect, rel=1e-12)
+    assert float(machine.total_loss_w(m, 10.0, 1000.0)) == pytest.approx(120.0 + 100 * (0.04 + 0.006) + expect,
+                                                                        rel=1e-12)
+    assert machine.speed_loss_from_thermal_rating_w(0.1, 50.0, 40.0) == pytest.approx(3 * 0.1 * (2500 - 1600))
+
+
+def test_pmsm_efficiency_motoring_generating_and_floor():
+    """At 10 N m and 1000 rpm P = 10 x 104.72 W and the losses L are the sum above: motoring P/(P + L),
+    generating (P - L)/P; where L exceeds P while generating (0.5 N m at 100 rpm), at zero speed and at zero
+    torque the value is the floor (0.01, or the one given). The grid has rows of speed, columns of torque."""
+    from blendopt.physics import machine
+
+    m = _pmsm()
+    p = 10 * 1000 * 2 * math.pi / 60
+    loss = float(machine.total_loss_w(m, 10.0, 1000.0))
+    eta = machine.efficiency(m, np.array([10.0, -10.0]), 1000.0)
+    np.testing.assert_allclose(eta, [p / (p + loss), (p - loss) / p], rtol=1e-12)
+    assert float(machine.efficiency(m, -10.0, -1000.0)) == pytest.approx((p - loss) / p, rel=1e-12)
+    assert float(machine.total_loss_w(m, -0.5, 100.0)) > 0.5 * 100 * 2 * math.pi / 60
+    np.testing.assert_array_equal(machine.efficiency(m, np.array([-0.5, 10.0, 0.0]), np.array([100.0, 0.0, 500.0])),
+                                  [0.01, 0.01, 0.01])
+    assert float(machine.efficiency(m, -0.5, 100.0, floor=0.05)) == 0.05
+    grid = machine.efficiency_grid(m, [100.0, 1000.0, 3000.0], [-10.0, 10.0])
+    assert grid.shape == (3, 2)
+    np.testing.assert_allclose(grid[1], eta[::-1], rtol=1e-12)  # columns -10, +10 N m
+    assert float(grid[0, 0]) == pytest.approx(float(machine.efficiency(m, -10.0, 100.0)), rel=1e-12)
+    assert machine.efficiency_grid(m, [100.0], [-0.5], floor=0.2)[0, 0] == 0.2
+
+
+def test_pmsm_constants_are_range_checked():
+    from blendopt.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="pole_pairs"):
+        _pmsm(pole_pairs=0)
