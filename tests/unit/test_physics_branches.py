@@ -156,7 +156,7 @@ def _two_unit_axle(rear=False):
     from blendopt.params import DriveUnit, Motor, Powertrain
 
     ma = Motor(name="a", peak_torque_nm=200.0, peak_power_w=50e3, max_speed_rpm=12000.0, regen_peak_torque_nm=100.0,
-               regen_peak_power_w=30e3, regen_cutoff_rpm=500.0, regen_fade_start_rpm=1000.0, efficiency=_flat_map(0.9))
+               regen_peak_power_w=30e3, regen_cutoff_rpm=500.0, regen_fade_start_rpm=1500.0, efficiency=_flat_map(0.9))
     mb = Motor(name="b", peak_torque_nm=150.0, peak_power_w=36e3, max_speed_rpm=11000.0, regen_peak_torque_nm=80.0,
                regen_peak_power_w=20e3, regen_cutoff_rpm=500.0, regen_fade_start_rpm=1000.0, efficiency=_flat_map(0.8))
     units = (DriveUnit(axle="front", motor=ma, count=1, gear_ratio=10.0, transmission_efficiency=0.95),
@@ -601,3 +601,47 @@ def test_pmsm_constants_are_range_checked():
 
     with pytest.raises(ParameterError, match="pole_pairs"):
         _pmsm(pole_pairs=0)
+
+
+def test_fade_speeds_of_the_two_unit_axle():
+    """v = n 2 pi/60 / i r: fade start A 1500 rpm / 10 x 0.3 = 4.712 m/s, B 1000 rpm / 8 x 0.3 = 3.927 m/s;
+    cut-off A 500 rpm -> 1.571 m/s, B -> 1.963 m/s. The highest of each: (4.712, 1.963) m/s, from different
+    units; motor and vehicle speed are inverse (10 m/s is 3183.1 rpm on unit A)."""
+    from blendopt.physics import powertrain as pt_mod
+
+    pt = _two_unit_axle()
+    start, cut = pt_mod.regen_fade_speeds_mps(pt)
+    assert start == pytest.approx(1500 * 2 * math.pi / 60 / 10 * R_W, rel=1e-12)
+    assert cut == pytest.approx(500 * 2 * math.pi / 60 / 8 * R_W, rel=1e-12)
+    ua = pt.units[0]
+    assert float(pt_mod.motor_speed_rpm(ua, 10.0, R_W)) == pytest.approx(10 / R_W * 10 * 60 / (2 * math.pi), rel=1e-12)
+    assert float(pt_mod.vehicle_speed_mps(ua, 10 / R_W * 10 * 60 / (2 * math.pi), R_W)) == pytest.approx(10.0, rel=1e-12)
+
+
+def test_design_shares_and_the_minimum_rate_limit_by_hand(urban):
+    """Eq. 1.10: the line through point A at 0.9 g has front share (b + h z*)/l = (1.45 + 0.54)/2.7 = 0.737.
+    Eq. 1.8: the ideal front share is F_z1/(F_z1 + F_z2): (b + z h)/l at rest, with the drag moment at
+    20 m/s, and on a 10 % downhill (W cos a in the sum, W sin a h/l more on the front). The minimum-rate limit
+    k(z) = 0.2 + (z - 0.1)/0.85, floored at 0.2, none (inf) above z_hi = 0.61."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    state = urban.vehicle.load_states["laden"]
+    assert braking.kb_front_share_for_crossing(state, L, 0.9) == pytest.approx((B + H * 0.9) / L, rel=1e-12)
+    assert float(braking.ideal_front_share(laden, 0.5)) == pytest.approx((B + 0.5 * H) / L, rel=1e-12)
+    share_v = (W_URBAN * B + W_URBAN * 0.5 * H - _drag(20.0) * 0.6) / L / W_URBAN
+    assert float(braking.ideal_front_share(laden, 0.5, 20.0)) == pytest.approx(share_v, rel=1e-12)
+    a = math.atan(-0.1)
+    fz1 = (W_URBAN * (B * math.cos(a) - H * math.sin(a)) + W_URBAN * 0.5 * H) / L
+    assert float(braking.ideal_front_share(laden, 0.5, 0.0, a)) == pytest.approx(fz1 / (W_URBAN * math.cos(a)),
+                                                                               rel=1e-12)
+    lim = braking.ece_front_utilisation_limit(urban.regulation, np.array([0.05, 0.3, 0.61, 0.7]))
+    np.testing.assert_allclose(lim[:3], [0.2, 0.2 + 0.2 / 0.85, 0.8], rtol=1e-12)
+    assert lim[3] == np.inf
+
+
+def test_ece_verdict_as_dict():
+    v = braking.EceVerdict(False, "stability", 0.3, "rear above front",
+                           ((("at_g", 0.8), ("from_g", 0.3), ("rule", "stability")),))
+    assert v.as_dict() == {"ece_compliant": False, "rule": "stability", "decel_g": 0.3, "detail": "rear above front",
+                           "bands": [{"at_g": 0.8, "from_g": 0.3, "rule": "stability"}]}
+    assert braking.EceVerdict(True).as_dict() == {"ece_compliant": True, "rule": None, "decel_g": None,
+                                                  "detail": None, "bands": []}
