@@ -259,6 +259,10 @@ def test_road_loads_with_downforce_and_speed_dependent_rolling(urban):
         assert float(m.road_load_n(20.0, a)) == pytest.approx(192.0 + rolling + w * math.sin(a), rel=1e-12)
         assert float(m.road_load_n(0.0, a)) == pytest.approx(w * math.sin(a), rel=1e-12)
         assert float(m.rolling_resistance_n(0.0, a)) == pytest.approx(0.0, abs=1e-9)
+        # creeping at 0.5 m/s rolls: f = 0.012 + 4e-6 x 0.25, C_z q = 0.225 N, drag 0.12 N
+        creep = 0.5 * 1.2 * 0.25
+        assert float(m.road_load_n(0.5, a)) == pytest.approx(
+            creep * 0.8 + (0.012 + 1e-6) * (w * math.cos(a) + creep * 1.5) + w * math.sin(a), rel=1e-12)
         # a 2000 N tyre brake force decelerates by (F + R)/m (eq. 1.4)
         assert float(m.decel_from_brake_force(2000.0, 20.0, a)) == pytest.approx(
             (2000.0 + 192.0 + rolling + w * math.sin(a)) / 1500.0, rel=1e-12)
