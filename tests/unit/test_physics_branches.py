@@ -193,8 +193,8 @@ def test_two_units_share_the_force_in_proportion_to_their_limits():
     from blendopt.physics import powertrain as pt_mod
 
     pt = _two_unit_axle()
-    f = np.array([-3000.0, 2000.0, -7000.0, 9000.0])
-    got = pt_mod.axle_electrical_power_w(pt, "front", f, np.full(4, V10))
+    f = np.array([-3000.0, 2000.0, -7000.0, 9000.0, 0.5])  # 0.5 N: still traction (traction limits, gear loss)
+    got = pt_mod.axle_electrical_power_w(pt, "front", f, np.full(5, V10))
 
     def by_hand(force):
         lim = REGEN_LIM if force < 0 else TRACTION_LIM
@@ -210,7 +210,25 @@ def test_two_units_share_the_force_in_proportion_to_their_limits():
     assert float(pt_mod.axle_electrical_power_w(pt, "front", -3000.0, V10)) == pytest.approx(by_hand(-3000.0),
                                                                                             rel=1e-12)
     # no unit on the rear axle: no power, in the broadcast shape of force and speed
-    np.testing.assert_array_equal(pt_mod.axle_electrical_power_w(pt, "rear", f, V10), np.zeros(4))
+    for force, speed, shape in ((f, V10, (5,)), (-3000.0, np.full(3, V10), (3,)), (f[:, None], np.ones(3), (5, 3))):
+        zero = pt_mod.axle_electrical_power_w(pt, "rear", force, speed)
+        assert zero.shape == shape and not np.any(zero)
+
+
+def test_two_units_where_only_one_has_a_small_limit():
+    """Just above A's cut-off (1.571 m/s: A at 500.06 rpm, fade (n - 500)/1000, B below its 500 rpm cut-off)
+    A's regen limit is 100 N m x 10/(0.95 x 0.3) x fade, a fraction of a newton: A takes the whole force,
+    P = F v eta_t eta_m of A."""
+    from blendopt.physics import powertrain as pt_mod
+
+    pt = _two_unit_axle()
+    v = 1.571
+    n_a = v / R_W * 10 * 60 / (2 * math.pi)
+    lim_a = 100 * 10 / (0.95 * R_W) * (n_a - 500) / 1000
+    assert 0 < lim_a < 1
+    assert float(pt_mod.regen_force_limit_n(pt, "front", v)) == pytest.approx(lim_a, rel=1e-9)
+    assert float(pt_mod.axle_electrical_power_w(pt, "front", -200.0, v)) == pytest.approx(-200.0 * v * 0.95 * 0.9,
+                                                                                         rel=1e-12)
 
 
 def test_two_units_share_equally_where_neither_has_a_limit():

@@ -1,0 +1,76 @@
+"""Summarise a mutmut 3 run on blendopt/physics: counts per outcome and per file, and every survivor's diff.
+
+Reads the ``mutants/`` directory mutmut leaves in the directory it ran in (the ``.meta`` verdicts and the
+mutated sources, where each mutant is a function ``x_name__mutmut_N`` beside ``x_name__mutmut_orig``) and
+prints one JSON line with the counts, then (``--survivors``) one line per surviving mutant: its name and the
+changed source lines. Usage, from the run directory::
+
+    python /path/to/benchmarks/mutmut_summary.py [--survivors] [--status "no tests"]
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import collections
+import json
+from pathlib import Path
+
+# mutmut 3.8's exit codes (mutmut.stats.status_by_exit_code)
+STATUS = {1: "killed", 3: "killed", 0: "survived", 5: "no tests", 33: "no tests", 34: "skipped", 36: "timeout",
+          24: "timeout", -24: "timeout", 152: "timeout", 255: "timeout", 37: "caught by type check", None: "not run"}
+
+
+def _functions(source: Path) -> dict[str, str]:
+    """Mutant and original function sources of a mutated file, by name."""
+    text = source.read_text(encoding="utf-8")
+    lines = text.splitlines()
+    out = {}
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.FunctionDef) and "__mutmut_" in node.name:
+            out[node.name] = "\n".join(lines[node.lineno - 1:node.end_lineno])
+    return out
+
+
+def _diff(orig: str, mutant: str) -> str:
+    """The changed lines, ``-old`` / ``+new`` (stripped), joined by ' | '."""
+    a, b = orig.splitlines()[1:], mutant.splitlines()[1:]  # skip the def line (names differ)
+    removed = [x.strip() for x in a if x not in b]
+    added = [x.strip() for x in b if x not in a]
+    return " | ".join([f"-{x}" for x in removed] + [f"+{x}" for x in added])
+
+
+def main() -> None:
+    """Print the counts (one JSON line) and, on request, the mutants of one status with their diffs."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--mutants", default="mutants", help="mutmut's mutants/ directory")
+    ap.add_argument("--survivors", action="store_true", help="list the mutants of --status with their diffs")
+    ap.add_argument("--status", default="survived", help="status to list (survived, no tests, timeout, not run)")
+    args = ap.parse_args()
+    root = Path(args.mutants)
+    counts: collections.Counter = collections.Counter()
+    per_file: dict[str, collections.Counter] = {}
+    listed = []
+    for meta in sorted(root.glob("blendopt/physics/*.py.meta")):
+        verdicts = json.loads(meta.read_text(encoding="utf-8"))["exit_code_by_key"]
+        name = meta.name.removesuffix(".py.meta")
+        per_file[name] = collections.Counter(STATUS.get(v, "suspicious") for v in verdicts.values())
+        counts.update(per_file[name])
+        if args.survivors:
+            funcs = _functions(meta.with_name(meta.name.removesuffix(".meta")))
+            for key, code in sorted(verdicts.items()):
+                if STATUS.get(code, "suspicious") != args.status:
+                    continue
+                short = key.split(".")[-1]
+                base = short.rsplit("__mutmut_", 1)[0]
+                listed.append((key, _diff(funcs.get(base + "__mutmut_orig", ""), funcs.get(short, ""))))
+    killed, survived = counts["killed"] + counts["timeout"], counts["survived"]
+    score = 100.0 * killed / (killed + survived) if killed + survived else float("nan")
+    print(json.dumps({"total": sum(counts.values()), **counts, "score_pct": round(score, 1),
+                      "per_file": {k: dict(v) for k, v in per_file.items()}}))
+    for key, diff in listed:
+        print(f"{key}\t{diff}")
+
+
+if __name__ == "__main__":
+    main()
