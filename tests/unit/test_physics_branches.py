@@ -193,8 +193,9 @@ def test_two_units_share_the_force_in_proportion_to_their_limits():
     from blendopt.physics import powertrain as pt_mod
 
     pt = _two_unit_axle()
-    f = np.array([-3000.0, 2000.0, -7000.0, 9000.0, 0.5])  # 0.5 N: still traction (traction limits, gear loss)
-    got = pt_mod.axle_electrical_power_w(pt, "front", f, np.full(5, V10))
+    # 0.5 N and 0.01 N (0.1 W): still traction (traction limits, gear and motor losses added)
+    f = np.array([-3000.0, 2000.0, -7000.0, 9000.0, 0.5, 0.01])
+    got = pt_mod.axle_electrical_power_w(pt, "front", f, np.full(6, V10))
 
     def by_hand(force):
         lim = REGEN_LIM if force < 0 else TRACTION_LIM
@@ -210,7 +211,7 @@ def test_two_units_share_the_force_in_proportion_to_their_limits():
     assert float(pt_mod.axle_electrical_power_w(pt, "front", -3000.0, V10)) == pytest.approx(by_hand(-3000.0),
                                                                                             rel=1e-12)
     # no unit on the rear axle: no power, in the broadcast shape of force and speed
-    for force, speed, shape in ((f, V10, (5,)), (-3000.0, np.full(3, V10), (3,)), (f[:, None], np.ones(3), (5, 3))):
+    for force, speed, shape in ((f, V10, (6,)), (-3000.0, np.full(3, V10), (3,)), (f[:, None], np.ones(3), (6, 3))):
         zero = pt_mod.axle_electrical_power_w(pt, "rear", force, speed)
         assert zero.shape == shape and not np.any(zero)
 
@@ -667,3 +668,16 @@ def test_ece_verdict_as_dict():
                            "bands": [{"at_g": 0.8, "from_g": 0.3, "rule": "stability"}]}
     assert braking.EceVerdict(True).as_dict() == {"ece_compliant": True, "rule": None, "decel_g": None,
                                                   "detail": None, "bands": []}
+
+
+def test_regen_fade_step_and_narrow_ramp():
+    """A step fade (start = cut-off = 500 rpm) regenerates above the cut-off only, none at it; a ramp of
+    0.5 rpm is still a ramp: (n - 500)/0.5 = 0.5 at 500.25 rpm."""
+    from blendopt.physics import powertrain as pt_mod
+
+    motor = _two_unit_axle().units[0].motor
+    step = dataclasses.replace(motor, regen_fade_start_rpm=500.0)
+    np.testing.assert_array_equal(pt_mod.regen_fade(step, np.array([499.0, 500.0, 501.0, -501.0])), [0, 0, 1, 1])
+    narrow = dataclasses.replace(motor, regen_fade_start_rpm=500.5)
+    np.testing.assert_allclose(pt_mod.regen_fade(narrow, np.array([500.0, 500.25, 501.0])), [0.0, 0.5, 1.0],
+                               rtol=1e-9)
