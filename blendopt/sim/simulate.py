@@ -14,6 +14,8 @@ iteration to 1e-10 in SoC. Energies are integrals of U I over each interval.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from blendopt.cycles import Cycle, get_cycle
@@ -27,6 +29,7 @@ from blendopt.sim import kernels
 from blendopt.sim.analysis import wheel_force
 from blendopt.sim.results import AxleEnergy, Counts, Kpis, SimResult, Trace
 from blendopt.strategies import Strategy, make_strategy
+from blendopt.strategies.base import braking_loads
 from blendopt.units import J_PER_KWH, KMH_PER_MPS
 
 
@@ -43,6 +46,7 @@ def default_settings(problem) -> SimulationParams:
 
 _SINGLE_RESPLITS = 8  # battery-bound intervals re-split one at a time before the suffix fixed point
 _FIXED_POINT_PASSES = 60
+_CACHE_SIZE = 6  # prepared motions kept (each holds ~30 arrays of the trace's length)
 
 
 def _traction_split(problem, force_n, v):
@@ -58,12 +62,130 @@ def _traction_split(problem, force_n, v):
     return np.minimum(force_n * share_f, lim_f), np.minimum(force_n * (1 - share_f), lim_r), total
 
 
+def _axle_power_w(pt, axle, force_n, v):
+    """DC power [W] of an axle's units for signed tyre forces [N] at speeds [m/s].
+
+    :func:`blendopt.physics.powertrain.axle_electrical_power_w`; on an axle with one
+    drive unit, through the compiled :func:`blendopt.sim.kernels.unit_power` (the
+    same formulas in the same order) when the kernels are compiled.
+    """
+    units = pt.axle_units(axle)
+    if len(units) == 1 and kernels.jit_enabled():
+        unit = units[0]
+        key = (id(unit), pt.wheel_radius_m)
+        held = _UNIT_PARS.get(key)
+        if held is None or held[0] is not unit:
+            held = _UNIT_PARS[key] = (unit, kernels.unit_parameters(unit, pt.wheel_radius_m))
+        emap = unit.motor.efficiency
+        out = np.empty(np.shape(force_n))
+        kernels.kernel("unit_power")(np.ascontiguousarray(force_n, dtype=float), np.ascontiguousarray(v, dtype=float),
+                                     held[1], emap.speed_rpm, emap.torque_nm, emap.eta, out)
+        return out
+    return ptm.axle_electrical_power_w(pt, axle, force_n, v)
+
+
+_UNIT_PARS: dict = {}  # id(drive unit), wheel radius -> (the unit, its unit_power parameters)
+
+
 def _regen_dc_w(pt, front_n, rear_n, v):
     """DC power [W] of regen tyre forces (negative: into the battery)."""
     if pt is None:
         return np.zeros(np.shape(front_n))
-    return (ptm.axle_electrical_power_w(pt, "front", -np.asarray(front_n), v)
-            + ptm.axle_electrical_power_w(pt, "rear", -np.asarray(rear_n), v))
+    return _axle_power_w(pt, "front", -np.asarray(front_n), v) + _axle_power_w(pt, "rear", -np.asarray(rear_n), v)
+
+
+class _Motion:
+    """What a speed trace needs whatever the strategy and the SoC (computed once, shared by strategies).
+
+    Wheel force and its braking / traction parts, the traction through the motors
+    and its DC power, the braking points, and per regen capacity the motor-limited
+    capacity at those points and its DC power. Arrays are read-only: traces of
+    several strategies on one motion share them.
+    """
+
+    def __init__(self, problem, model, t, v, grade, mu):
+        g_samples = np.broadcast_to(np.asarray(grade, dtype=float), t.shape)
+        wp = wheel_force(model, t, v, g_samples)
+        self.t, self.v = t, v
+        self.dt, self.vm, self.a, self.force = wp.dt_s, wp.speed_mps, wp.accel_mps2, wp.force_n
+        self.gm = 0.5 * (g_samples[1:] + g_samples[:-1])
+        self.braking_mask = self.force < 0
+        self.demand = np.where(self.braking_mask, -self.force, 0.0)
+        self.traction = np.where(self.braking_mask, 0.0, self.force)
+        self.n = n = self.dt.size
+        pt = problem.powertrain
+        if pt is not None:
+            tr_f, tr_r, self.tr_lim = _traction_split(problem, self.traction, self.vm)
+            self.unmet_motor = self.traction > self.tr_lim * (1 + 1e-9)
+            self.p_trac = _axle_power_w(pt, "front", tr_f, self.vm) + _axle_power_w(pt, "rear", tr_r, self.vm)
+            self.delivered = np.minimum(self.traction, self.tr_lim)
+        else:
+            self.tr_lim = None
+            self.unmet_motor = self.traction > 0
+            self.p_trac = np.zeros(n)
+            self.delivered = np.zeros(n)
+        self.idx = np.nonzero(self.braking_mask)[0]
+        self.db, self.vb, self.gb = self.demand[self.idx], self.vm[self.idx], self.gm[self.idx]
+        self.decel_g = np.where(self.braking_mask, -self.a / model.g, 0.0)
+        self.loads = braking_loads(model, self.db, mu, self.vb, self.gb)
+        for value in (*vars(self).values(), *(getattr(self.loads, f.name) for f in dataclasses.fields(self.loads))):
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+        self._capacity: dict = {}
+        self._pack = None
+
+    def pack(self, battery):
+        """:func:`blendopt.sim.kernels.pack_parameters` of the problem's battery (computed once)."""
+        if self._pack is None:
+            self._pack = kernels.pack_parameters(battery)
+        return self._pack
+
+    def capacity(self, cap, soc0):
+        """(motor-limited capacity (front, rear) [N] at the braking points, its DC power [W] or None)."""
+        limits = isinstance(cap, RegenLimits)
+        key = (type(cap), id(cap.powertrain), id(cap.battery)) if limits else (id(cap), soc0)
+        hit = self._capacity.get(key)
+        if hit is None:
+            if limits:
+                motor_cap = cap.motor_limits_n(self.vb)
+                p_cap = -_regen_dc_w(cap.powertrain, motor_cap[0], motor_cap[1], self.vb) if cap.battery is not None else None
+            else:
+                motor_cap = cap(self.vb, np.full(self.vb.shape, soc0))
+                p_cap = None
+            motor_cap = tuple(np.asarray(x, dtype=float) for x in motor_cap)
+            for x in (*motor_cap, p_cap):
+                if x is not None:
+                    x.flags.writeable = False
+            hit = self._capacity[key] = (cap, motor_cap, p_cap)  # the capacity object held: its id stays unique
+        return hit[1], hit[2]
+
+
+_MOTIONS: dict = {}
+
+
+def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
+    """The :class:`_Motion` of a speed trace, from a small cache keyed by the objects and the arrays' bytes."""
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(speed_mps, dtype=float)
+    g = np.asarray(grade_rad, dtype=float)
+    objects = (model.vehicle, model.environment, problem.powertrain, problem.battery)
+    key = (tuple(id(o) for o in objects), model.load_state, float(mu), t.size, hash(t.tobytes()),
+           hash(v.tobytes()), g.shape, hash(g.tobytes()))
+    hit = _MOTIONS.get(key)
+    if hit is not None:
+        held, (t0, v0, g0), motion = hit
+        if (all(a is b for a, b in zip(held, objects, strict=True)) and np.array_equal(t0, t)
+                and np.array_equal(v0, v) and np.array_equal(g0, g)):
+            _MOTIONS[key] = _MOTIONS.pop(key)  # most recently used last
+            return motion
+    t_own, v_own, g_own = (np.array(x, dtype=float) for x in (t, v, g))
+    for x in (t_own, v_own, g_own):
+        x.flags.writeable = False
+    motion = _Motion(problem, model, t_own, v_own, g_own, mu)
+    _MOTIONS[key] = (objects, (t_own, v_own, g_own), motion)
+    while len(_MOTIONS) > _CACHE_SIZE:
+        _MOTIONS.pop(next(iter(_MOTIONS)))
+    return motion
 
 
 def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, settings: SimulationParams,
@@ -80,43 +202,23 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     discharge at all below the window's bottom), so SoC stays inside its window.
     """
     model = strategy.model
-    t = np.asarray(time_s, dtype=float)
-    v = np.asarray(speed_mps, dtype=float)
-    g_samples = np.broadcast_to(np.asarray(grade_rad, dtype=float), t.shape)
-    wp = wheel_force(model, t, v, g_samples)
-    dt, vm, a, force = wp.dt_s, wp.speed_mps, wp.accel_mps2, wp.force_n
-    gm = 0.5 * (g_samples[1:] + g_samples[:-1])
-    braking_mask = force < 0
-    demand = np.where(braking_mask, -force, 0.0)
-    traction = np.where(braking_mask, 0.0, force)
     mu = settings.road_grip
-    n = dt.size
+    m = _prepared(problem, model, time_s, speed_mps, grade_rad, mu)
+    t, v, dt, vm, a, force, gm = m.t, m.v, m.dt, m.vm, m.a, m.force, m.gm
+    traction, n = m.traction, m.n
     pt = problem.powertrain
     battery = problem.battery
-
-    # traction through the motors (SoC-independent)
-    if pt is not None:
-        tr_f, tr_r, tr_lim = _traction_split(problem, traction, vm)
-        unmet_motor = traction > tr_lim * (1 + 1e-9)
-        p_trac = ptm.axle_electrical_power_w(pt, "front", tr_f, vm) + ptm.axle_electrical_power_w(pt, "rear", tr_r, vm)
-    else:
-        unmet_motor = traction > 0
-        p_trac = np.zeros(n)
+    unmet_motor, p_trac = m.unmet_motor, m.p_trac
 
     # braking: the strategy once with the motor-limited capacity (SoC-independent)
-    idx = np.nonzero(braking_mask)[0]
-    db, vb, gb = demand[idx], vm[idx], gm[idx]
+    idx, db, vb, gb = m.idx, m.db, m.vb, m.gb
     cap = strategy.capacity
     battery_limited_capacity = isinstance(cap, RegenLimits) and cap.battery is not None and battery is not None
-    if isinstance(cap, RegenLimits):
-        motor_cap = cap.motor_limits_n(vb)
-    else:
-        motor_cap = cap(vb, np.full(vb.shape, settings.initial_soc))
-    split0 = strategy.split_force(db, vb, settings.initial_soc, mu, gb, capacity=motor_cap)
+    motor_cap, p_cap0 = m.capacity(cap, settings.initial_soc)
+    split0 = strategy.split_force(db, vb, settings.initial_soc, mu, gb, capacity=motor_cap, loads=m.loads)
     forces0 = [np.asarray(x, dtype=float) for x in (split0.friction_front_n, split0.friction_rear_n,
                                                      split0.regen_front_n, split0.regen_rear_n)]
     p_regen0 = _regen_dc_w(pt, forces0[2], forces0[3], vb)
-    p_cap0 = -cap.dc_power_w(*motor_cap, vb) if battery_limited_capacity else None
     grip0 = np.asarray(split0.grip_limited, dtype=bool)
     unmet0 = np.asarray(split0.unmet_n, dtype=float)
 
@@ -142,9 +244,11 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         if battery_limited_capacity:
             p_cap[idx] = p_cap0
             has_cap[idx] = True
-        soc_grid, ocv_grid, pars = kernels.pack_parameters(battery)
+        soc_grid, ocv_grid, pars = m.pack(battery)
         soc = np.empty(n + 1)
         p_batt = np.empty(n)
+        current = np.empty(n)
+        volt = np.empty(n)
         run = kernels.kernel("battery_recursion")
         forces = [f.copy() for f in forces0]
         grip_b, unmet_b = grip0.copy(), unmet0.copy()
@@ -165,7 +269,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         pos[idx] = np.arange(idx.size)
         k, s0, single = 0, soc0, 0
         while True:
-            k = run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited)
+            k = run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited, current, volt)
             if k < 0:
                 break
             s0 = float(soc[k])
@@ -182,7 +286,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
             has_cap[idx[j]] = False
             previous = None
             for _ in range(_FIXED_POINT_PASSES):
-                run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited)
+                run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited, current, volt)
                 s_j = soc[idx[j]]
                 if previous is not None and np.max(np.abs(s_j - previous)) < 1e-13:
                     break
@@ -191,42 +295,50 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
             else:
                 raise BlendoptError("simulate: the battery's charge limit did not settle (SoC fixed point)")
             break
-        current = bat.current_for_power_a(battery, soc[:-1], p_batt)
-        volt = bat.terminal_voltage_v(battery, soc[:-1], current)
         battery_power = current * volt
     p_motor = np.where(limited, p_batt - aux, p_trac + p_regen)
     ff, fr, rf, rr = (np.zeros(n) for _ in range(4))
-    ff[idx], fr[idx], rf[idx], rr[idx] = forces
-    grip = np.zeros(n, dtype=bool)
-    grip[idx] = grip_b
+    ffb, frb, rfb, rrb = forces
+    ff[idx], fr[idx], rf[idx], rr[idx] = ffb, frb, rfb, rrb
     unmet_braking = np.zeros(n)
     unmet_braking[idx] = unmet_b
 
     # traction the powertrain delivered: the motor limit, then the battery's share where it capped the power
-    delivered = np.minimum(traction, tr_lim) if pt is not None else np.zeros(n)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fraction = np.where(p_trac > 0, np.clip(p_motor / p_trac, 0.0, 1.0), 0.0)
-    delivered = np.where(limited, delivered * fraction, delivered)
-    empty = limited & (soc[:-1] <= battery.discharge_min_soc + 1e-9) if battery is not None else np.zeros(n, bool)
+    delivered = m.delivered
+    if limited.any():
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fraction = np.where(p_trac > 0, np.clip(p_motor / p_trac, 0.0, 1.0), 0.0)
+        delivered = np.where(limited, delivered * fraction, delivered)
+        empty = limited & (soc[:-1] <= battery.discharge_min_soc + 1e-9)
+    else:
+        empty = np.zeros(n, dtype=bool)
 
-    front, rear = ff + rf, fr + rr
+    # flags on the braking intervals (elsewhere no brake acts: every flag is off)
+    front, rear = ffb + rfb, frb + rrb
+    total = front + rear
     k1, k2, rate = braking.ece_utilisation(model, front, rear)
     stab_ece, rate_ece = braking.ece_violations(problem.regulation, k1, k2, rate)
-    u1, u2, _ = braking.adhesion_utilisation(model, front, rear, vm, gm)
-    active = braking_mask & (front + rear > 1.0)
+    # adhesion utilisation (braking.adhesion_utilisation) with the loads at the deceleration the forces produce
+    fz1, fz2 = model.axle_loads_n((total + m.loads.road_n) / model.mass_kg, vb, gb)
+    u1, u2 = front / fz1, rear / fz2
+    active = total > 1.0
     stab_range = getattr(strategy, "stability_range_g", None)
     stability = u2 > u1 + 1e-6
     if stab_range is not None:
         stability &= (rate >= stab_range[0]) & (rate <= stab_range[1])
-    decel_g = np.where(braking_mask, -a / model.g, 0.0)
+    flags = np.zeros((3, n), dtype=bool)
+    flags[0, idx] = active & grip_b
+    flags[1, idx] = active & (stab_ece | rate_ece)
+    flags[2, idx] = active & stability
+    decel_g = m.decel_g
     pedal = np.zeros(n)
     if hasattr(strategy, "pedal_compensation_g"):
-        pedal = np.where(braking_mask, strategy.pedal_compensation_g(demand / model.weight_n, ff + fr), 0.0)
+        pedal[idx] = strategy.pedal_compensation_g(db / model.weight_n, ffb + frb)
     return Trace(
         time_s=t, speed_mps=v, dt_s=dt, v_mid_mps=vm, accel_mps2=a, wheel_force_n=force, decel_demand_g=decel_g,
         friction_front_n=ff, friction_rear_n=fr, regen_front_n=rf, regen_rear_n=rr, traction_n=traction,
         motor_dc_power_w=p_motor, battery_power_w=battery_power, current_a=current, voltage_v=volt, soc=soc,
-        grip_flag=active & grip, ece_flag=active & (stab_ece | rate_ece), stability_flag=active & stability,
+        grip_flag=flags[0], ece_flag=flags[1], stability_flag=flags[2],
         pedal_compensation_g=pedal, unmet_traction=unmet_motor | limited, grade_rad=gm,
         unmet_braking_n=unmet_braking, battery_limited=limited, battery_empty=empty, traction_delivered_n=delivered,
         mass_kg=model.mass_kg, reference_speed_mps=reference_speed_mps,
@@ -300,30 +412,29 @@ def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: Simulati
 # ---------------------------------------------------------------------------
 
 
-def _events(mask: np.ndarray, dt: np.ndarray) -> tuple[int, float]:
-    m = mask.astype(int)
-    starts = int(np.sum(np.diff(np.concatenate([[0], m])) == 1))
-    return starts, float(np.sum(dt[mask]))
-
-
 def kpis(trace: Trace, cycle_name: str) -> Kpis:
-    """Thesis KPIs (eqs. 4.1-4.2, Table 4.1) and the simulator's own checks of a trace."""
+    """Thesis KPIs (eqs. 4.1-4.2, Table 4.1) and the simulator's own checks of a trace.
+
+    Energies are sums of F v dt (or U I dt) over the intervals, computed together
+    as one matrix-vector product; events count the rising edges of each flag.
+    """
     dt, vm = trace.dt_s, trace.v_mid_mps
-
-    def e(p) -> float:
-        return float(np.sum(p * dt)) / J_PER_KWH
-
-    braking = e(np.maximum(-trace.wheel_force_n, 0.0) * vm)
-    traction = e(trace.traction_n * vm)
-    regen_tyre = e((trace.regen_front_n + trace.regen_rear_n) * vm)
-    regen_batt = e(np.maximum(-trace.battery_power_w, 0.0))
-    batt_out = e(np.maximum(trace.battery_power_w, 0.0))
-    distance_km = float(np.sum(vm * dt)) / 1000.0
+    vdt = vm * dt
+    unmet_b = trace.unmet_braking_n
+    forces = np.stack([np.maximum(-trace.wheel_force_n, 0.0), trace.traction_n, trace.friction_front_n,
+                       trace.friction_rear_n, trace.regen_front_n, trace.regen_rear_n,
+                       trace.traction_n - trace.traction_delivered_n, unmet_b])
+    (braking, traction, fric_front, fric_rear, regen_front, regen_rear, unmet_traction_kwh,
+     unmet_braking_kwh) = (forces @ vdt / J_PER_KWH).tolist()
+    p = trace.battery_power_w
+    regen_batt, batt_out = (np.stack([np.maximum(-p, 0.0), np.maximum(p, 0.0)]) @ dt / J_PER_KWH).tolist()
+    regen_tyre = regen_front + regen_rear
+    distance_km = float(np.sum(vdt)) / 1000.0
     xi = 100.0 * regen_batt / batt_out if batt_out > 0 else 0.0
-    counts = {}
-    durations = {}
-    for key, mask in (("grip", trace.grip_flag), ("ece", trace.ece_flag), ("stability", trace.stability_flag)):
-        counts[key], durations[key] = _events(mask, dt)
+    masks = np.stack([trace.grip_flag, trace.ece_flag, trace.stability_flag, trace.unmet_traction, unmet_b > 1e-9])
+    durations = (masks @ dt).tolist()
+    starts = np.count_nonzero(masks[:3, 1:] & ~masks[:3, :-1], axis=1) + masks[:3, 0]
+    counts = dict(zip(("grip", "ece", "stability"), (int(x) for x in starts), strict=True))
     err = 0.0
     if trace.reference_speed_mps is not None:
         err = float(np.max(np.abs(trace.reference_speed_mps - trace.speed_mps))) * KMH_PER_MPS
@@ -331,7 +442,6 @@ def kpis(trace: Trace, cycle_name: str) -> Kpis:
     pedal = trace.pedal_compensation_g
     v = trace.speed_mps
     kinetic = float(np.sum(np.where(braking_mask, 0.5 * trace.mass_kg * (v[:-1] ** 2 - v[1:] ** 2), 0.0))) / J_PER_KWH
-    unmet_b = trace.unmet_braking_n
     empty = np.nonzero(trace.battery_empty)[0]
     return Kpis(
         cycle=cycle_name,
@@ -351,21 +461,17 @@ def kpis(trace: Trace, cycle_name: str) -> Kpis:
         range_extension_km=distance_km * xi / 100.0,
         soc_start=float(trace.soc[0]),
         soc_end=float(trace.soc[-1]),
-        axle_energy_kwh=AxleEnergy(
-            friction_front=e(trace.friction_front_n * vm),
-            friction_rear=e(trace.friction_rear_n * vm),
-            regen_front=e(trace.regen_front_n * vm),
-            regen_rear=e(trace.regen_rear_n * vm),
-        ),
+        axle_energy_kwh=AxleEnergy(friction_front=fric_front, friction_rear=fric_rear, regen_front=regen_front,
+                                   regen_rear=regen_rear),
         violations=Counts(**counts),
-        violation_duration_s=Counts(**durations),
+        violation_duration_s=Counts(*durations[:3]),
         max_speed_error_kmh=err,
         pedal_compensation_max_g=float(pedal.max()) if pedal.size else 0.0,
         pedal_compensation_mean_g=float(pedal[braking_mask].mean()) if braking_mask.any() else 0.0,
-        unmet_traction_s=float(np.sum(dt[trace.unmet_traction])),
-        unmet_traction_kwh=e((trace.traction_n - trace.traction_delivered_n) * vm),
-        unmet_braking_kwh=e(unmet_b * vm),
-        unmet_braking_s=float(np.sum(dt[unmet_b > 1e-9])),
+        unmet_traction_s=durations[3],
+        unmet_traction_kwh=unmet_traction_kwh,
+        unmet_braking_kwh=unmet_braking_kwh,
+        unmet_braking_s=durations[4],
         battery_empty_at_s=float(trace.time_s[empty[0]]) if empty.size else None,
         battery_empty_at_km=float(np.sum((vm * dt)[: empty[0]])) / 1000.0 if empty.size else None,
     )
