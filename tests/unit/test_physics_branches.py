@@ -681,3 +681,45 @@ def test_regen_fade_step_and_narrow_ramp():
     narrow = dataclasses.replace(motor, regen_fade_start_rpm=500.5)
     np.testing.assert_allclose(pt_mod.regen_fade(narrow, np.array([500.0, 500.25, 501.0])), [0.0, 0.5, 1.0],
                                rtol=1e-9)
+
+
+def test_bilinear_map_inside_its_cells_and_clamped_outside():
+    """A 3 x 4 map with kinks along both axes, evaluated by hand: bilinear in the cell holding the point,
+    the edge value past either axis (speed sign ignored)."""
+    from blendopt.params import EfficiencyMap
+    from blendopt.physics import powertrain as pt_mod
+
+    eta = np.array([[0.50, 0.60, 0.70, 0.75],    # 0 rpm
+                    [0.80, 0.70, 0.90, 0.95],    # 1000 rpm
+                    [0.85, 0.75, 0.92, 0.96]])   # 3000 rpm; columns -100, 0, 50, 100 N m
+    emap = EfficiencyMap(speed_rpm=np.array([0.0, 1000.0, 3000.0]), torque_nm=np.array([-100.0, 0.0, 50.0, 100.0]),
+                         eta=eta)
+    cases = [  # (torque, speed, by hand)
+        (25.0, 2000.0, 0.5 * (0.5 * 0.70 + 0.5 * 0.90) + 0.5 * (0.5 * 0.75 + 0.5 * 0.92)),
+        (-50.0, 500.0, 0.5 * (0.5 * 0.50 + 0.5 * 0.60) + 0.5 * (0.5 * 0.80 + 0.5 * 0.70)),
+        (75.0, 3000.0, 0.5 * 0.92 + 0.5 * 0.96),
+        (75.0, -2500.0, 0.25 * (0.5 * 0.90 + 0.5 * 0.95) + 0.75 * (0.5 * 0.92 + 0.5 * 0.96)),
+        (-150.0, -4000.0, 0.85), (200.0, 5000.0, 0.96), (-100.0, 0.0, 0.50), (-100.0, 250.0, 0.575),
+    ]
+    t, n, expect = (np.array(c) for c in zip(*cases, strict=True))
+    np.testing.assert_allclose(pt_mod.efficiency(emap, t, n), expect, rtol=1e-12)
+
+
+def test_regen_envelope_capped_to_the_measured_map_and_zero_at_the_speed_limit():
+    """beyond = 'cap' limits regen to the measured torque range (-80 N m of a map drawn to -100 N m), so
+    motor A regenerates 80 N m, not its 100 N m, below its power corner; traction and regen are zero at and
+    above the speed limit (12000 rpm)."""
+    from blendopt.params import EfficiencyMap
+    from blendopt.physics import powertrain as pt_mod
+
+    motor = _two_unit_axle().units[0].motor
+    capped = dataclasses.replace(motor, efficiency=EfficiencyMap(
+        speed_rpm=np.array([0.0, 20000.0]), torque_nm=np.array([-100.0, 400.0]), eta=np.full((2, 2), 0.9),
+        beyond="cap", measured_torque_nm=(-80.0, 400.0)))
+    np.testing.assert_allclose(pt_mod.max_regen_torque_nm(capped, np.array([2000.0, -2000.0])), [80.0, 80.0])
+    assert float(pt_mod.max_regen_torque_nm(motor, 2000.0)) == pytest.approx(100.0)
+    for fn in (pt_mod.max_regen_torque_nm, pt_mod.max_torque_nm):
+        np.testing.assert_array_equal(fn(motor, np.array([12000.0, 15000.0])), [0.0, 0.0])
+    # below the limit: constant power, 30 kW / (11000 rpm) regen and 50 kW traction
+    assert float(pt_mod.max_regen_torque_nm(motor, 11000.0)) == pytest.approx(30e3 / (11000 * math.pi / 30), rel=1e-12)
+    assert float(pt_mod.max_torque_nm(motor, 11000.0)) == pytest.approx(50e3 / (11000 * math.pi / 30), rel=1e-12)
