@@ -34,7 +34,9 @@ def _functions(source: Path) -> dict[str, str]:
 
 def _diff(orig: str, mutant: str) -> str:
     """The changed lines, ``-old`` / ``+new`` (stripped), joined by ' | '."""
-    a, b = orig.splitlines()[1:], mutant.splitlines()[1:]  # skip the def line (names differ)
+    a, b = orig.splitlines(), mutant.splitlines()
+    if a and b:  # the def lines differ by the name; compare them without it (a default may be mutated)
+        a[0], b[0] = a[0].split("(", 1)[-1], b[0].split("(", 1)[-1]
     removed = [x.strip() for x in a if x not in b]
     added = [x.strip() for x in b if x not in a]
     return " | ".join([f"-{x}" for x in removed] + [f"+{x}" for x in added])

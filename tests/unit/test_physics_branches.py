@@ -301,6 +301,19 @@ def test_axle_loads_with_downforce_drag_moment_and_grade(urban):
     assert float(fz1 + fz2) == pytest.approx(w * math.cos(a) + 360.0, rel=1e-12)
 
 
+def test_vehicle_defaults_are_standstill_on_the_level(urban):
+    """Without speed and grade: F = m g z at rest, d = F/m, no rolling resistance at rest and f W (no grade)
+    at speed, static axle loads."""
+    m = VehicleModel.from_problem(urban, "laden")
+    w = 1500 * 9.81
+    assert float(m.brake_force_demand_n(0.3)) == pytest.approx(0.3 * w, rel=1e-12)
+    assert float(m.decel_from_brake_force(3000.0)) == pytest.approx(2.0, rel=1e-12)
+    assert float(m.rolling_resistance_n(10.0)) == pytest.approx(0.01 * w, rel=1e-12)
+    assert float(m.road_load_n(10.0)) == pytest.approx(0.01 * w + 0.5 * 1.2 * 0.66 * 100, rel=1e-12)
+    fz1, fz2 = m.axle_loads_n(0.0)
+    assert (float(fz1), float(fz2)) == (pytest.approx(w * B / L, rel=1e-12), pytest.approx(w * A / L, rel=1e-12))
+
+
 def test_brake_force_demand_on_a_slope_and_where_road_loads_suffice(urban):
     """The issue's steady 50 km/h down 6 % of the urban car needs W sin a - f W cos a - drag = 658 N of
     braking at z = 0; on the level at 0.3 g it is m g z - R; a demand the road loads exceed needs none."""
