@@ -736,3 +736,17 @@ def test_regen_envelope_capped_to_the_measured_map_and_zero_at_the_speed_limit()
     # below the limit: constant power, 30 kW / (11000 rpm) regen and 50 kW traction
     assert float(pt_mod.max_regen_torque_nm(motor, 11000.0)) == pytest.approx(30e3 / (11000 * math.pi / 30), rel=1e-12)
     assert float(pt_mod.max_torque_nm(motor, 11000.0)) == pytest.approx(50e3 / (11000 * math.pi / 30), rel=1e-12)
+
+
+def test_split_and_utilisation_defaults_are_standstill_on_the_level(urban):
+    """At rest on the level a total force F brakes at z = F/W and the ideal split is F (b + z h)/l front;
+    the utilisations are F_xi over the loads at that z (both equal on the ideal split)."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    force = 0.4 * W_URBAN
+    f1, f2 = braking.ideal_split_n(laden, force)
+    assert float(f1) == pytest.approx(force * (B + 0.4 * H) / L, rel=1e-12)
+    assert float(f2) == pytest.approx(force * (A - 0.4 * H) / L, rel=1e-12)
+    u1, u2, z = braking.adhesion_utilisation(laden, 0.3 * force, 0.7 * force)
+    assert float(z) == pytest.approx(0.4, rel=1e-12)
+    assert float(u1) == pytest.approx(0.3 * 0.4 * L / (B + 0.4 * H), rel=1e-12)
+    assert float(u2) == pytest.approx(0.7 * 0.4 * L / (A - 0.4 * H), rel=1e-12)
