@@ -750,3 +750,19 @@ def test_split_and_utilisation_defaults_are_standstill_on_the_level(urban):
     assert float(z) == pytest.approx(0.4, rel=1e-12)
     assert float(u1) == pytest.approx(0.3 * 0.4 * L / (B + 0.4 * H), rel=1e-12)
     assert float(u2) == pytest.approx(0.7 * 0.4 * L / (A - 0.4 * H), rel=1e-12)
+
+
+def test_toy_pack_within_a_volt_of_its_voltage_limits():
+    """Discharge with the cell floor at 3.385 V (pack 338.5 V) at SoC 0.25 (E = 338.75 V): i = 0.25/2.5 =
+    0.1 A, P = 338.5 x 0.1 = 33.85 W; with the floor at 3.39 V (339 V > E) nothing. Charge with the cell
+    ceiling at 4.1025 V (410.25 V) at SoC 0.9 (E 410 V, taper moved to 0.95-0.99): i = 0.1 A, P = 41.025 W."""
+    for b, s, discharge in ((_toy_pack(cell_min_voltage_v=3.385), 0.25, 33.85), (_toy_pack(cell_min_voltage_v=3.39), 0.25, 0.0)):
+        assert float(bat.max_discharge_power_w(b, s)) == pytest.approx(discharge, rel=1e-9, abs=1e-9)
+        assert bat.ScalarPack(b).max_discharge_power_w(s) == pytest.approx(discharge, rel=1e-9, abs=1e-9)
+    high = _toy_pack(cell_max_voltage_v=4.1025, regen_full_below_soc=0.95, regen_max_soc=0.99)
+    assert float(bat.max_charge_current_a(high, 0.9)) == pytest.approx(0.1, rel=1e-9)
+    assert float(bat.max_charge_power_w(high, 0.9)) == pytest.approx(41.025, rel=1e-9)
+    assert bat.ScalarPack(high).max_charge_power_w(0.9) == pytest.approx(41.025, rel=1e-9)
+    # a ceiling 0.1 V below E: no charge at all
+    full = _toy_pack(cell_max_voltage_v=4.099, regen_full_below_soc=0.95, regen_max_soc=0.99)
+    assert bat.ScalarPack(full).max_charge_power_w(0.9) == 0.0 and float(bat.max_charge_power_w(full, 0.9)) == 0.0
