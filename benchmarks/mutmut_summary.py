@@ -3,9 +3,13 @@
 Reads the ``mutants/`` directory mutmut leaves in the directory it ran in (the ``.meta`` verdicts and the
 mutated sources, where each mutant is a function ``x_name__mutmut_N`` beside ``x_name__mutmut_orig``) and
 prints one JSON line with the counts, then (``--survivors``) one line per surviving mutant: its name and the
-changed source lines. Usage, from the run directory::
+changed source lines. ``--names FILE`` instead prints the names of one file's mutants of ``--status`` to run
+next, leaving out the dtype-only ones (``np.asarray(x, dtype=float)`` -> ``dtype=None`` or no dtype: every
+caller passes floats) and those of functions no selected test covers (mutmut 3.8 stops on an explicit name
+without tests). Usage, from the run directory::
 
     python /path/to/benchmarks/mutmut_summary.py [--survivors] [--status "no tests"]
+    mutmut run --max-children 1 $(python /path/to/benchmarks/mutmut_summary.py --names braking --status "not run")
 """
 
 from __future__ import annotations
@@ -42,14 +46,44 @@ def _diff(orig: str, mutant: str) -> str:
     return " | ".join([f"-{x}" for x in removed] + [f"+{x}" for x in added])
 
 
+def dtype_only(diff: str) -> bool:
+    """True for a mutant that only drops ``dtype=float`` from an ``np.asarray`` (or sets it to None)."""
+    parts = diff.split(" | ")
+    if len(parts) != 2 or not (parts[0].startswith("-") and parts[1].startswith("+")):
+        return False
+    old, new = parts[0][1:], parts[1][1:]
+    return "dtype=float" in old and new in (old.replace("dtype=float", "dtype=None"), old.replace("dtype=float", ""))
+
+
+def names_to_run(root: Path, group: str, statuses: list[str]) -> list[str]:
+    """Mutants of ``blendopt/physics/<group>.py`` with one of ``statuses``, not dtype-only, covered by a test."""
+    covered = json.loads((root / "mutmut-stats.json").read_text(encoding="utf-8"))["tests_by_mangled_function_name"]
+    verdicts = json.loads((root / f"blendopt/physics/{group}.py.meta").read_text(encoding="utf-8"))["exit_code_by_key"]
+    funcs = _functions(root / f"blendopt/physics/{group}.py")
+    out = []
+    for key, code in sorted(verdicts.items()):
+        if STATUS.get(code, "suspicious") not in statuses or not covered.get(key.rsplit("__mutmut_", 1)[0]):
+            continue
+        short = key.split(".")[-1]
+        base = short.rsplit("__mutmut_", 1)[0]
+        if not dtype_only(_diff(funcs.get(base + "__mutmut_orig", ""), funcs.get(short, ""))):
+            out.append(key)
+    return out
+
+
 def main() -> None:
     """Print the counts (one JSON line) and, on request, the mutants of one status with their diffs."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mutants", default="mutants", help="mutmut's mutants/ directory")
     ap.add_argument("--survivors", action="store_true", help="list the mutants of --status with their diffs")
-    ap.add_argument("--status", default="survived", help="status to list (survived, no tests, timeout, not run)")
+    ap.add_argument("--status", default="survived", help="status to list (survived, no tests, timeout, not run); "
+                    "comma-separated for --names")
+    ap.add_argument("--names", metavar="FILE", help="print the names to run next in blendopt/physics/FILE.py")
     args = ap.parse_args()
     root = Path(args.mutants)
+    if args.names:
+        print("\n".join(names_to_run(root, args.names, args.status.split(","))))
+        return
     counts: collections.Counter = collections.Counter()
     per_file: dict[str, collections.Counter] = {}
     listed = []
