@@ -85,6 +85,7 @@ def main() -> None:
         print("\n".join(names_to_run(root, args.names, args.status.split(","))))
         return
     counts: collections.Counter = collections.Counter()
+    dtype_counts: collections.Counter = collections.Counter()
     per_file: dict[str, collections.Counter] = {}
     listed = []
     for meta in sorted(root.glob("blendopt/physics/*.py.meta")):
@@ -92,17 +93,21 @@ def main() -> None:
         name = meta.name.removesuffix(".py.meta")
         per_file[name] = collections.Counter(STATUS.get(v, "suspicious") for v in verdicts.values())
         counts.update(per_file[name])
-        if args.survivors:
-            funcs = _functions(meta.with_name(meta.name.removesuffix(".meta")))
-            for key, code in sorted(verdicts.items()):
-                if STATUS.get(code, "suspicious") != args.status:
-                    continue
-                short = key.split(".")[-1]
-                base = short.rsplit("__mutmut_", 1)[0]
-                listed.append((key, _diff(funcs.get(base + "__mutmut_orig", ""), funcs.get(short, ""))))
+        funcs = _functions(meta.with_name(meta.name.removesuffix(".meta")))
+        for key, code in sorted(verdicts.items()):
+            status = STATUS.get(code, "suspicious")
+            if status not in (args.status, "not run", "survived"):
+                continue
+            short = key.split(".")[-1]
+            base = short.rsplit("__mutmut_", 1)[0]
+            diff = _diff(funcs.get(base + "__mutmut_orig", ""), funcs.get(short, ""))
+            if status in ("not run", "survived") and dtype_only(diff):
+                dtype_counts[f"{status}, dtype-only"] += 1
+            if args.survivors and status == args.status:
+                listed.append((key, diff))
     killed, survived = counts["killed"] + counts["timeout"], counts["survived"]
     score = 100.0 * killed / (killed + survived) if killed + survived else float("nan")
-    print(json.dumps({"total": sum(counts.values()), **counts, "score_pct": round(score, 1),
+    print(json.dumps({"total": sum(counts.values()), **counts, **dtype_counts, "score_pct": round(score, 1),
                       "per_file": {k: dict(v) for k, v in per_file.items()}}))
     for key, diff in listed:
         print(f"{key}\t{diff}")
