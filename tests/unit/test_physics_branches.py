@@ -440,7 +440,8 @@ def test_regen_limits_of_the_two_unit_axle_and_the_toy_pack_by_hand():
     assert float(free.dc_power_w(front, rear, V10)) == pytest.approx(-86000.0, rel=1e-12)
     # half the front limit: each unit runs at half its own, -(27000 + 32000)/2 W; the rear brakes 1000 N
     assert float(free.dc_power_w(front / 2, 1000.0, V10)) == pytest.approx(-29500.0 - 1000.0 * 10 * 0.855, rel=1e-12)
-    np.testing.assert_array_equal(free.battery_limit_w(np.array([0.5, 0.9])), [np.inf, np.inf])
+    unlimited = free.battery_limit_w(np.array([0.5, 0.9]))
+    assert unlimited.shape == (2,) and np.all(unlimited == np.inf)
     f, r = free(np.array([V10, V10]), 0.5)
     np.testing.assert_allclose(f, front, rtol=1e-12)
     np.testing.assert_allclose(r, rear, rtol=1e-12)
@@ -450,6 +451,26 @@ def test_regen_limits_of_the_two_unit_axle_and_the_toy_pack_by_hand():
     np.testing.assert_allclose(f, [front * 8400 / 86000, 0.0, 0.0], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(r, [rear * 8400 / 86000, 0.0, 0.0], rtol=1e-9, atol=1e-9)
     assert float(limited.total_n(V10, 0.5)) == pytest.approx((front + rear) * 8400 / 86000, rel=1e-9)
+    assert float(limited.total_n(V10)) == pytest.approx((front + rear) * 8400 / 86000, rel=1e-9)  # SoC 0.5
+
+
+def test_battery_scaling_of_a_sub_watt_regen():
+    """At 1.571 m/s only unit A of each axle regenerates, a fraction of a newton (fade just above its cut-off),
+    P = 2 F_A v 0.855, under a watt; the toy pack at SoC 0.9 - 1e-5 (taper 1e-4, E = 410 - 0.001 V, voltage
+    limit (420 - E)/2.5 A) accepts (E + R i) i, less still: both axles scale by that ratio."""
+    from blendopt.physics.limits import RegenLimits
+
+    pt = _two_unit_axle(rear=True)
+    v = 1.571
+    lim_a = 100 * 10 / (0.95 * R_W) * (v / R_W * 10 * 60 / (2 * math.pi) - 500) / 1000
+    p_need = 2 * lim_a * v * 0.95 * 0.9
+    s = 0.9 - 1e-5
+    e = 410.0 - 0.001
+    i = (420.0 - e) / 2.5 * 1e-4
+    p_max = (e + 2.5 * i) * i
+    assert p_max < p_need < 1.0
+    f, r = RegenLimits(pt, _toy_pack())(v, s)
+    np.testing.assert_allclose([float(f), float(r)], [lim_a * p_max / p_need] * 2, rtol=1e-6)
 
 
 # --- braking at speed and the regulation's line, by hand (urban car laden; drag 0.5 x 1.2 x 0.66 v^2 at 0.6 m,
