@@ -47,12 +47,13 @@ def _diff(orig: str, mutant: str) -> str:
 
 
 def dtype_only(diff: str) -> bool:
-    """True for a mutant that only drops ``dtype=float`` from an ``np.asarray`` (or sets it to None)."""
+    """True for a mutant that only drops the float dtype of an ``np.asarray`` / ``astype`` (or sets it to None)."""
     parts = diff.split(" | ")
     if len(parts) != 2 or not (parts[0].startswith("-") and parts[1].startswith("+")):
         return False
     old, new = parts[0][1:], parts[1][1:]
-    return "dtype=float" in old and new in (old.replace("dtype=float", "dtype=None"), old.replace("dtype=float", ""))
+    variants = [(a, b) for a in ("dtype=float", ", float)", ".astype(float)") for b in ("None", "")]
+    return any(a in old and new == old.replace(a, a.replace("float", b)) for a, b in variants)
 
 
 def names_to_run(root: Path, group: str, statuses: list[str]) -> list[str]:
