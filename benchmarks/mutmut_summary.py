@@ -52,8 +52,9 @@ def dtype_only(diff: str) -> bool:
     if len(parts) != 2 or not (parts[0].startswith("-") and parts[1].startswith("+")):
         return False
     old, new = parts[0][1:], parts[1][1:]
-    variants = [(a, b) for a in ("dtype=float", ", float)", ".astype(float)") for b in ("None", "")]
-    return any(a in old and new == old.replace(a, a.replace("float", b)) for a, b in variants)
+    variants = [("dtype=float", "dtype=None"), ("dtype=float", ""), (", float)", ", None)"), (", float)", ", )"),
+                (".astype(float)", ".astype(None)"), (".astype(float)", ".astype()")]
+    return any(a in old and new == old.replace(a, b) for a, b in variants)
 
 
 def names_to_run(root: Path, group: str, statuses: list[str]) -> list[str]:
