@@ -514,6 +514,60 @@ def test_ideal_crossing_and_braking_efficiency_at_speed_by_hand(urban):
                                                                                 rel=1e-12)
 
 
+def test_lock_order_at_speed(urban):
+    """At 40 m/s the drag moment (D h_D/W = 0.0258) moves point A of the 0.737 line from 0.8998 g to
+    z* = (phi l - b + D h_D/W)/h = 0.9431 g (in demanded deceleration, road loads included): at 0.92 g the
+    front locks first at speed and the rear at rest; at 0.948 g the rear in both."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    z_star = (0.737 * L - B + _drag(40.0) * 0.6 / W_URBAN) / H
+    assert 0.92 < z_star < 0.948
+    assert list(braking.lock_order(laden, 0.737, np.array([0.92, 0.948]), 40.0)) == ["front", "rear"]
+    assert list(braking.lock_order(laden, 0.737, np.array([0.92, 0.948]))) == ["rear", "rear"]
+
+
+def test_lock_limited_decel_where_the_front_never_locks(urban):
+    """phi = 0.2 on mu = 1.0: phi m < mu m h/l (the front's load grows faster than its force), so only the rear
+    can lock: z = mu a/((1 - phi) l + mu h) = 1.25/2.76 at rest."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    assert 0.2 < 1.0 * H / L
+    d, front_first = braking.lock_limited_decel(laden, np.array([0.2, 0.737]), np.array([1.0, 0.5]))
+    assert float(d[0]) / 9.81 == pytest.approx(1.0 * A / (0.8 * L + 1.0 * H), rel=1e-12)
+    assert not bool(front_first[0]) and bool(front_first[1])
+    assert float(d[1]) / 9.81 == pytest.approx(0.5 * B / (0.737 * L - 0.5 * H), rel=1e-12)
+
+
+def test_efficient_grip_range_defaults_and_grid_ends(urban):
+    """Default threshold 0.9: the same range as asked for explicitly; at threshold 0.5 every mu of the grid
+    0.01..1.5 qualifies (front-first eta = b/(phi l - mu h) >= 0.73, rear-first a/((1 - phi) l + mu h) >= 0.77),
+    so the range is the grid's ends exactly. At 30 m/s the range ends where eta of the closed form at speed
+    (front lock phi (m d - R) = mu (A1 + m h d/l), rear lock (1 - phi)(m d - R) = mu (A2 - m h d/l)) crosses 0.9."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    phi = 0.737
+    assert braking.efficient_grip_range(laden, phi) == braking.efficient_grip_range(laden, phi, 0.9)
+    assert braking.efficient_grip_range(laden, phi, 0.5) == (0.01, 1.5)
+    v = 30.0
+    r, dh = _drag(v) + 0.01 * W_URBAN, _drag(v) * 0.6
+    a1, a2, slope = (W_URBAN * B - dh) / L, (W_URBAN * A + dh) / L, 1500 * H / L
+
+    def eta(mu):
+        d_front = (mu * a1 + phi * r) / (phi * 1500 - mu * slope)
+        d_rear = (mu * a2 + (1 - phi) * r) / ((1 - phi) * 1500 + mu * slope)
+        return (1500 * min(d_front, d_rear) - r) / (mu * W_URBAN)
+
+    lo, hi = braking.efficient_grip_range(laden, phi, 0.9, speed_mps=v)
+    assert eta(lo) >= 0.9 - 1e-9 and eta(lo - 2e-4) < 0.9
+    assert eta(hi) >= 0.9 - 1e-9 and eta(hi + 2e-4) < 0.9
+    assert (lo, hi) != braking.efficient_grip_range(laden, phi, 0.9)
+
+
+def test_ideal_curve_default_speed_is_standstill(urban):
+    """At rest 0.5 g needs F = m g z, split (b + z h)/l to the front."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    f1, f2 = braking.ideal_curve_n(laden, 0.5)
+    assert float(f1) == pytest.approx(0.5 * W_URBAN * (B + 0.5 * H) / L, rel=1e-12)
+    assert float(f2) == pytest.approx(0.5 * W_URBAN * (A - 0.5 * H) / L, rel=1e-12)
+
+
 def test_ece_limit_line_by_hand(urban):
     """The minimum-rate line k(z) = 0.2 + (z - 0.1)/0.85 up to z_hi = 0.1 + 0.85 x 0.6 = 0.61: front force
     k N1 with N1 = W (b + z h)/l, the rear the rest of z W; at 0.12 g k N1 exceeds z W (front takes all);
@@ -555,9 +609,27 @@ def test_ece_check_line_reaches_1_g(urban):
     assert band["from_g"] == pytest.approx(0.001, rel=1e-9) and band["to_g"] == pytest.approx(1.0, rel=1e-12)
     excess = (1 - phi) * L / (A - H) - phi * L / (B + H)
     assert band["max_excess"] == pytest.approx(excess, rel=1e-9) and band["at_g"] == pytest.approx(1.0)
-    assert not verdict.compliant and verdict.rule == "stability" and verdict.decel_g == pytest.approx(0.001)
+    assert verdict.compliant is False and verdict.rule == "stability" and verdict.decel_g == pytest.approx(0.001)
+    # the message: each broken rule's band, largest excess and where; the rear-first line also uses more than
+    # the minimum-rate rule allows (rear k = 0.55 z l/(a - z h) reaches 0.78 at 0.5 g, allowed 0.67)
+    first, second = verdict.detail.split("; ")
+    assert first == f"rear utilised adhesion above front for 0.001-1.000 g, at most +{excess:.3f} at 1.00 g"
+    assert second.startswith("utilised adhesion above the minimum-rate limit (eq. 1.13) for 0.")
     coarse = braking.ece_check_line(laden, reg, phi, step_g=0.01)
     assert dict(coarse.bands[0])["from_g"] == pytest.approx(0.01, rel=1e-9)
+    # the check covers 0 < z <= 1 g even where the regulation's range goes on (stability to 1.5 g)
+    wide = braking.ece_check_line(laden, dataclasses.replace(reg, stability_decel_range_g=(0.0, 1.5)), phi)
+    assert dict(wide.bands[0])["to_g"] == pytest.approx(1.0, rel=1e-12)
+
+
+def test_design_line_is_compliant(urban):
+    """The laden design line (0.737, crossing at 0.9 g) keeps the front above the rear below 0.9 g and, at
+    the minimum-rate rule's end 0.61 g, uses k1 = 0.737 z l/(b + z h) = 0.668 < 0.8: compliant."""
+    laden = VehicleModel.from_problem(urban, "laden")
+    z = 0.61
+    assert 0.737 * z * L / (B + z * H) < 0.2 + (z - 0.1) / 0.85
+    verdict = braking.ece_check_line(laden, urban.regulation, 0.737)
+    assert verdict.compliant is True and verdict.bands == () and verdict.detail is None
 
 
 # --- the PMSM + inverter loss model (physics/machine.py) against its closed forms -----------------------------
