@@ -54,7 +54,13 @@ def dtype_only(diff: str) -> bool:
     old, new = parts[0][1:], parts[1][1:]
     variants = [("dtype=float", "dtype=None"), ("dtype=float", ""), (", float)", ", None)"), (", float)", ", )"),
                 (".astype(float)", ".astype(None)"), (".astype(float)", ".astype()")]
-    return any(a in old and new == old.replace(a, b) for a, b in variants)
+    for a, b in variants:  # one occurrence changed (a line may hold several)
+        at = old.find(a)
+        while at >= 0:
+            if new == old[:at] + b + old[at + len(a):]:
+                return True
+            at = old.find(a, at + 1)
+    return False
 
 
 def names_to_run(root: Path, group: str, statuses: list[str]) -> list[str]:

@@ -678,6 +678,12 @@ def test_pmsm_phase_current_with_and_without_field_weakening():
         id_peak = -float(i_d) * math.sqrt(2)
         assert (psi_m + 1e-4 * id_peak) ** 2 + (2e-4 * iq_peak) ** 2 == pytest.approx(psi_lim ** 2, rel=1e-9)
         assert float(i) ** 2 == pytest.approx((abs(torque) / 0.5) ** 2 + float(i_d) ** 2, rel=1e-12)
+        assert 0 < psi_m + 1e-4 * id_peak < psi_m  # the smaller of the two d-currents on the limit
+        # the losses at that current: 3 R I^2 + speed loss 100 (0.4 x 0.8 + 0.6 x 0.64) + inverter
+        mean_abs = 2 * math.sqrt(2) / math.pi * float(i)
+        loss = (3 * 0.1 * float(i) ** 2 + 100 * (0.4 * 0.8 + 0.6 * 0.64)
+                + 3 * (mean_abs + 0.01 * float(i) ** 2) + 3 * 0.01 * 400 * mean_abs)
+        assert float(machine.total_loss_w(m, torque, 8000.0)) == pytest.approx(loss, rel=1e-12)
     i, i_d = machine.phase_current_a(m, 300.0, 8000.0)
     assert 2e-4 * 600 * math.sqrt(2) > psi_lim
     assert float(i_d) == pytest.approx(psi_m / 1e-4 / math.sqrt(2), rel=1e-12)
@@ -714,6 +720,15 @@ def test_pmsm_efficiency_motoring_generating_and_floor():
     eta = machine.efficiency(m, np.array([10.0, -10.0]), 1000.0)
     np.testing.assert_allclose(eta, [p / (p + loss), (p - loss) / p], rtol=1e-12)
     assert float(machine.efficiency(m, -10.0, -1000.0)) == pytest.approx((p - loss) / p, rel=1e-12)
+    # small motoring points: 0.5 N m at 1000 rpm (52 W) and 0.01 N m at 500 rpm (0.52 W) are P/(P + L)
+    for t_small, n_small in ((0.5, 1000.0), (0.01, 500.0)):
+        p_small = t_small * n_small * 2 * math.pi / 60
+        i_small, x = t_small / 0.5, n_small / 10000  # no field weakening this slow
+        mean_abs = 2 * math.sqrt(2) / math.pi * i_small
+        loss_small = (0.3 * i_small ** 2 + 100 * (0.4 * x + 0.6 * x * x) + 3 * (mean_abs + 0.01 * i_small ** 2)
+                      + 12 * mean_abs)
+        assert float(machine.efficiency(m, t_small, n_small)) == pytest.approx(p_small / (p_small + loss_small),
+                                                                              rel=1e-12)
     assert float(machine.total_loss_w(m, -0.5, 100.0)) > 0.5 * 100 * 2 * math.pi / 60
     np.testing.assert_array_equal(machine.efficiency(m, np.array([-0.5, 10.0, 0.0]), np.array([100.0, 0.0, 500.0])),
                                   [0.01, 0.01, 0.01])
