@@ -679,15 +679,25 @@ def test_pmsm_phase_current_with_and_without_field_weakening():
         assert (psi_m + 1e-4 * id_peak) ** 2 + (2e-4 * iq_peak) ** 2 == pytest.approx(psi_lim ** 2, rel=1e-9)
         assert float(i) ** 2 == pytest.approx((abs(torque) / 0.5) ** 2 + float(i_d) ** 2, rel=1e-12)
         assert 0 < psi_m + 1e-4 * id_peak < psi_m  # the smaller of the two d-currents on the limit
-        # the losses at that current: 3 R I^2 + speed loss 100 (0.4 x 0.8 + 0.6 x 0.64) + inverter
-        mean_abs = 2 * math.sqrt(2) / math.pi * float(i)
-        loss = (3 * 0.1 * float(i) ** 2 + 100 * (0.4 * 0.8 + 0.6 * 0.64)
-                + 3 * (mean_abs + 0.01 * float(i) ** 2) + 3 * 0.01 * 400 * mean_abs)
-        assert float(machine.total_loss_w(m, torque, 8000.0)) == pytest.approx(loss, rel=1e-12)
     i, i_d = machine.phase_current_a(m, 300.0, 8000.0)
     assert 2e-4 * 600 * math.sqrt(2) > psi_lim
     assert float(i_d) == pytest.approx(psi_m / 1e-4 / math.sqrt(2), rel=1e-12)
     assert float(i) == pytest.approx(math.hypot(600.0, float(i_d)), rel=1e-12)
+
+
+def test_pmsm_losses_with_field_weakening():
+    """At 8000 rpm the current includes the field-weakening d-current (on the voltage limit, checked above):
+    the losses are 3 R I^2 + 100 (0.4 x 0.8 + 0.6 x 0.64) W + the inverter's at that I, far above those of
+    I_q alone."""
+    from blendopt.physics import machine
+
+    m = _pmsm()
+    for torque in (10.0, -10.0, 0.0):
+        i = float(machine.phase_current_a(m, torque, 8000.0)[0])
+        assert i > 100.0 > abs(torque) / 0.5
+        mean_abs = 2 * math.sqrt(2) / math.pi * i
+        loss = 0.3 * i * i + 100 * (0.4 * 0.8 + 0.6 * 0.64) + 3 * (mean_abs + 0.01 * i * i) + 12 * mean_abs
+        assert float(machine.total_loss_w(m, torque, 8000.0)) == pytest.approx(loss, rel=1e-12)
 
 
 def test_pmsm_losses_by_hand():
