@@ -289,7 +289,7 @@ def table_from_solutions(problem, spec: DesignSpec, axes, sol: PointSolutions, e
 # Design with back-off
 # ---------------------------------------------------------------------------
 
-BACKOFF_TOL_N = 0.5  # the back-off runs until no checked point breaks a rule by more than this [N] (target: 1 N)
+BACKOFF_TOL_N = 0.5  # the back-off cures every checked point that breaks a rule by more than this [N] (target: 1 N)
 BACKOFF_ROUNDS = 30
 FINAL_SEED = 1_000_003  # the final check draws points the back-off never saw
 
@@ -323,7 +323,8 @@ def grip_edge_tightening(problem, spec: DesignSpec, axes, margin_n: float = RULE
     architecture cannot serve (the K_b line alone already at an axle's limit)
     get no regen: friction on the K_b line alone there, as in the infeasible
     cell, so interpolation adds nothing to the hydraulic system's own grip
-    excess. The battery's limit is lowered by :data:`BATTERY_MARGIN_REL` everywhere.
+    excess. The battery's limit is lowered by :data:`BATTERY_MARGIN_REL` everywhere, each motor's
+    limit by its chord margin (:func:`motor_chord_margin_n`).
     Returns the margins and the pinned cells (C order).
     """
     from scipy.ndimage import binary_dilation
@@ -359,7 +360,40 @@ def grip_edge_tightening(problem, spec: DesignSpec, axes, margin_n: float = RULE
     if problem.battery is not None:
         p_max = np.where(np.isfinite(red.battery_w), red.battery_w, 0.0)
         tight.battery_w[:] = np.minimum(np.maximum(BATTERY_MARGIN_REL * p_max, BATTERY_MARGIN_W), p_max)
+    speed_shape = tuple(a.values.size if k == 1 else 1 for k, a in enumerate(axes))
+    for info in unit_infos(problem):
+        m_v = motor_chord_margin_n(problem, info, axes[1].values / KMH_PER_MPS)
+        tight.cap_n[info.index] += np.broadcast_to(m_v.reshape(speed_shape), shape).ravel()
     return tight, edge
+
+
+CHORD_SAMPLES = 2001  # speeds per interval at which the chord's excess over the motor envelope is evaluated
+CHORD_SLACK_N = 0.01  # added to each margin for the sampling (the excess is smooth between the samples)
+
+
+def motor_chord_margin_n(problem, info, speeds_mps) -> np.ndarray:
+    """Per speed node [m/s]: how far below a unit's regen force limit [N] the table keeps its regen.
+
+    Above the constant-power corner the envelope P/omega is convex in speed, so
+    the straight line between two nodes lies above it (by 17.6 N between 45
+    and 50 km/h on the urban car). Lowering both ends of an interval by the
+    chord's largest excess over the envelope on it (evaluated at
+    :data:`CHORD_SAMPLES` speeds, plus :data:`CHORD_SLACK_N`) puts the line
+    under the envelope; each node takes the larger of its two intervals'. The
+    envelope depends on speed alone and the table's regen at a cell is at most
+    the lowered limit, so no interpolated regen anywhere exceeds the envelope
+    (the checker confirms it). The back-off's iterated margin (1.5 times the
+    found excess plus 0.1 N) would take half as much again.
+    """
+    v = np.asarray(speeds_mps, dtype=float)
+    r = problem.powertrain.wheel_radius_m
+    t = np.linspace(0.0, 1.0, CHORD_SAMPLES)
+    vs = v[:-1, None] + (v[1:] - v[:-1])[:, None] * t[None, :]
+    lim = ptm.unit_regen_force_limit_n(info.unit, vs, r)
+    chord = lim[:, :1] + (lim[:, -1:] - lim[:, :1]) * t[None, :]
+    excess = np.maximum((chord - lim).max(axis=1), 0.0)
+    excess = np.where(excess > 0, excess + CHORD_SLACK_N, 0.0)
+    return np.maximum(np.concatenate([[0.0], excess]), np.concatenate([excess, [0.0]]))
 
 
 # The axes each rule's limit depends on. A margin a violation calls for is applied to every cell that shares the
@@ -371,7 +405,15 @@ RULE_AXES = {"front_grip": ("decel_g", "speed_kmh", "mu"), "rear_grip": ("decel_
              "front_min_rate": ("decel_g", "speed_kmh"), "rear_min_rate": ("decel_g", "speed_kmh"),
              "stability": ("decel_g", "speed_kmh"), "front_motor": ("speed_kmh",), "rear_motor": ("speed_kmh",),
              "battery": ("speed_kmh", "soc")}
-BACKOFF_CLEAN_ROUNDS = 2  # the back-off stops after this many consecutive rounds of fresh points find nothing
+# random points per grid box in each back-off round: uniform points alone rarely land in the fade band's
+# 0.22-0.55 km/h boxes at the SoC taper's top, where the cap-lifted fwd series table still broke the battery
+# limit by up to 30 N at 1-3 of 250,000 fresh points after converging
+BACKOFF_BOX_POINTS = 1
+BACKOFF_CLEAN_ROUNDS = 2
+# a round is clean when no point breaks a rule by more than this [N] (the issue's threshold); points between
+# BACKOFF_TOL_N and it are still cured. Next to the grip edge the pinned cells leave no room for a margin and
+# interpolation keeps 0.5-0.85 N of grip excess there, so "nothing over BACKOFF_TOL_N" never came
+BACKOFF_CLEAN_N = 1.0  # the back-off stops after this many consecutive rounds of fresh points find nothing
 
 
 def _spread_margin(axes, x, add, rule) -> np.ndarray:
@@ -394,19 +436,41 @@ def _spread_margin(axes, x, add, rule) -> np.ndarray:
     return np.broadcast_to(full, shape).ravel()
 
 
+def _battery_cure_weight(problem, axes, soc) -> np.ndarray:
+    """Share of a point's interpolation weight in SoC on nodes where the battery accepts any power.
+
+    Where the charge limit is zero at a node (the top of the regen taper) the
+    cells there hold no regen and no margin lowers them: a margin m at the other
+    node lowers the interpolated power by only its weight times m, so the cure
+    is divided by that weight (at least 0.2). Without it the back-off crept
+    toward the taper's top by a few percent of the need per round (urban_fwd
+    with the fade cap lifted: 17 N left after 30 rounds at SoC 0.7987).
+    """
+    from blendopt.physics import battery as bat
+
+    nodes = axes[2].values
+    if problem.battery is None:
+        return np.ones(np.shape(soc))
+    accepts = bat.max_charge_power_w(problem.battery, nodes) > 0
+    x = np.clip(soc, nodes[0], nodes[-1])
+    j = np.clip(np.searchsorted(nodes, x, side="right") - 1, 0, nodes.size - 2)
+    w = (x - nodes[j]) / (nodes[j + 1] - nodes[j])
+    return np.maximum((1 - w) * accepts[j] + w * accepts[j + 1], 0.2)
+
+
 def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points: int, nlp=None, solver="auto",
              progress=None, initial: Tightening | None = None) -> tuple[PointSolutions, Tightening, dict]:
     """Tighten the cells around every violation the checker finds until none is left.
 
     Each round checks the table (cells, box centres, ``check_points`` fresh
-    random points); for each violating point the margin that cures its rule
+    random points and :data:`BACKOFF_BOX_POINTS` in every grid box); for each violating point the margin that cures its rule
     (front force ceiling or floor, a motor's limit, the battery's) grows by 1.5
     times the violation plus 0.1 N at the corners of its box on the axes the
     rule's limit depends on, at every node of the others
     (:data:`RULE_AXES`), and those cells are designed again. The rounds stop
     after :data:`BACKOFF_CLEAN_ROUNDS` consecutive rounds find no point over
-    :data:`BACKOFF_TOL_N` (or after :data:`BACKOFF_ROUNDS`; the report says
-    whether it converged).
+    :data:`BACKOFF_CLEAN_N` (or after :data:`BACKOFF_ROUNDS`; the report says
+    whether it converged); every point over :data:`BACKOFF_TOL_N` is cured.
     """
     from blendopt.design.check import CURE, RULES, check_table
 
@@ -423,19 +487,19 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
     converged = False
     for rnd in range(BACKOFF_ROUNDS):
         table = table_from_solutions(problem, spec, axes, sol)
-        res = check_table(problem, table, check_points, seed=rnd)  # fresh random points every round
+        # fresh random points every round, and one in every grid box (narrow boxes get their share)
+        res = check_table(problem, table, check_points, seed=rnd, box_points=BACKOFF_BOX_POINTS)
         summary = res.summary()
         history.append(summary)
         if first is None:
             first = summary
         bad = res.worst_n > BACKOFF_TOL_N
+        clean = clean + 1 if not (res.worst_n > BACKOFF_CLEAN_N).any() else 0
+        if clean >= BACKOFF_CLEAN_ROUNDS:
+            converged = True
+            break
         if not bad.any():
-            clean += 1
-            if clean >= BACKOFF_CLEAN_ROUNDS:
-                converged = True
-                break
             continue
-        clean = 0
         x = np.stack([res.decel_g, res.speed_mps * KMH_PER_MPS, res.soc] + ([res.mu] if len(axes) > 3 else []),
                      axis=1)[bad]
         changed = np.zeros(n, bool)
@@ -448,6 +512,7 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
             add = 1.5 * amt[hit] + 0.1
             if cure == "battery":
                 add = add * np.maximum(res.speed_mps[bad][hit], 1.0)  # N at the point's speed -> W
+                add = add / _battery_cure_weight(problem, axes, res.soc[bad][hit])
             margin = _spread_margin(axes, x[hit], add, rule)
             if cure == "hi":
                 tight.hi_n[:] += margin
@@ -475,6 +540,7 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
         "converged": converged,
         "clean_rounds_required": BACKOFF_CLEAN_ROUNDS,
         "tolerance_n": BACKOFF_TOL_N,
+        "clean_n": BACKOFF_CLEAN_N,
         "before": first,
         "after": history[-1],
         "cells_tightened": int(((tight.lo_n > 0) | (tight.hi_n > 0) | (tight.battery_w > 0)
@@ -509,7 +575,8 @@ def _tightening_meta(tight: Tightening) -> dict:
 
 
 def design_table(problem, architecture: str, kind: str = "grid", *, solver: str = "auto", backoff: bool | None = None,
-                 check_points: int | None = None, progress=None, **spec_overrides) -> LookupTable:
+                 check_points: int | None = None, progress=None, smoothing_w_per_n2: float = 0.0,
+                 **spec_overrides) -> LookupTable:
     """Design, certify and check the optimal table of ``problem`` for an architecture.
 
     Parameters
@@ -527,6 +594,9 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
         Random off-grid points of the checker (default: ``[design] check_points``).
     progress : callable, optional
         ``progress(k)`` as NLP points are solved.
+    smoothing_w_per_n2 : float
+        Drivability smoothing weight [W/N^2] (series only; 0: none): the certified table's regen
+        surfaces are smoothed afterwards by :func:`blendopt.design.smooth.smooth_table`.
     **spec_overrides
         Fields of :class:`~blendopt.design.reduce.DesignSpec` (``stability_margin``, ``series_fade_cap``...).
 
@@ -565,4 +635,8 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
     final = check_table(problem, table, check_points, seed=FINAL_SEED)
     table.meta["check"] = {**final.summary(), "seed": FINAL_SEED, "includes": "every cell, every box centre, random points"}
     table.meta["certification"] = table.certification(spec.gap_tol_w, spec.gap_tol_rel)
+    if smoothing_w_per_n2:
+        from blendopt.design.smooth import smooth_table
+
+        table = smooth_table(problem, table, smoothing_w_per_n2, check_points)
     return table
