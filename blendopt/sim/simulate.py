@@ -415,26 +415,32 @@ def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: Simulati
 def kpis(trace: Trace, cycle_name: str) -> Kpis:
     """Thesis KPIs (eqs. 4.1-4.2, Table 4.1) and the simulator's own checks of a trace.
 
-    Energies are sums of F v dt (or U I dt) over the intervals, computed together
-    as one matrix-vector product; events count the rising edges of each flag.
+    Energies are sums of F v dt (or U I dt) over the intervals (dot products);
+    events count the rising edges of each flag.
     """
     dt, vm = trace.dt_s, trace.v_mid_mps
     vdt = vm * dt
     unmet_b = trace.unmet_braking_n
-    forces = np.stack([np.maximum(-trace.wheel_force_n, 0.0), trace.traction_n, trace.friction_front_n,
-                       trace.friction_rear_n, trace.regen_front_n, trace.regen_rear_n,
-                       trace.traction_n - trace.traction_delivered_n, unmet_b])
-    (braking, traction, fric_front, fric_rear, regen_front, regen_rear, unmet_traction_kwh,
-     unmet_braking_kwh) = (forces @ vdt / J_PER_KWH).tolist()
+    (braking, traction, fric_front, fric_rear, regen_front, regen_rear, unmet_traction_kwh, unmet_braking_kwh) = (
+        float(x @ vdt) / J_PER_KWH
+        for x in (np.maximum(-trace.wheel_force_n, 0.0), trace.traction_n, trace.friction_front_n,
+                  trace.friction_rear_n, trace.regen_front_n, trace.regen_rear_n,
+                  trace.traction_n - trace.traction_delivered_n, unmet_b))
     p = trace.battery_power_w
-    regen_batt, batt_out = (np.stack([np.maximum(-p, 0.0), np.maximum(p, 0.0)]) @ dt / J_PER_KWH).tolist()
+    regen_batt, batt_out = (float(x @ dt) / J_PER_KWH for x in (np.maximum(-p, 0.0), np.maximum(p, 0.0)))
     regen_tyre = regen_front + regen_rear
     distance_km = float(np.sum(vdt)) / 1000.0
     xi = 100.0 * regen_batt / batt_out if batt_out > 0 else 0.0
-    masks = np.stack([trace.grip_flag, trace.ece_flag, trace.stability_flag, trace.unmet_traction, unmet_b > 1e-9])
-    durations = (masks @ dt).tolist()
-    starts = np.count_nonzero(masks[:3, 1:] & ~masks[:3, :-1], axis=1) + masks[:3, 0]
-    counts = dict(zip(("grip", "ece", "stability"), (int(x) for x in starts), strict=True))
+    counts, durations = {}, []
+    for key, mask in (("grip", trace.grip_flag), ("ece", trace.ece_flag), ("stability", trace.stability_flag),
+                      ("unmet_traction", trace.unmet_traction), ("unmet_braking", unmet_b > 1e-9)):
+        if not mask.any():
+            counts[key] = 0
+            durations.append(0.0)
+            continue
+        counts[key] = int(np.count_nonzero(mask[1:] & ~mask[:-1])) + int(mask[0])
+        durations.append(float(np.sum(dt[mask])))
+    counts = {k: counts[k] for k in ("grip", "ece", "stability")}
     err = 0.0
     if trace.reference_speed_mps is not None:
         err = float(np.max(np.abs(trace.reference_speed_mps - trace.speed_mps))) * KMH_PER_MPS
