@@ -2,15 +2,24 @@
 
 In one run, medians of interleaved repeats:
 
-- blendopt backward mode on WLTC class 3b, each strategy of urban_fwd, and all of them;
-- blendopt forward mode on WLTC at the problem's 10 Hz and at FASTSim's 1 Hz;
+- blendopt backward mode on WLTC class 3b, each strategy of urban_fwd (``backward_wltc_s``: the strategies
+  interleaved on one cycle, so they share its SoC- and strategy-independent preparation, as ``--strategy all``
+  and design sweeps over strategies do), one strategy from scratch (``backward_wltc_cold_s``: the simulator's
+  cache cleared before every run), and all six from scratch (``backward_wltc_all_s``);
+- blendopt forward mode on WLTC at the problem's 10 Hz and at FASTSim's 1 Hz (from scratch);
 - FASTSim 3 (optional ``bench`` extra: ``pip install -e '.[bench]'``) on its bundled 2022 Renault Zoe on
   WLTC and UDDS, beside blendopt backward and forward (1 Hz) on the same cycles with
-  benchmarks/zoe_like.toml (the same car's figures): times, ratios and both traction energies;
+  benchmarks/zoe_like.toml (the same car's figures): times, ratios and both traction energies. FASTSim
+  starts from scratch every run, so the ratios use blendopt runs from scratch too (``*_warm`` keys: a
+  repeated run that finds its motion prepared);
 - cost per sample at 1x, 10x and 100x WLTC length (the cell capacity scaled by the repeat count, so the
   SoC covers the same range and the physics stays the same);
 - the compiled kernels against their Python references (``kernel_speedup_*``);
-- wall time of ``blendopt braking urban_fwd`` (a fresh interpreter, imports included) and peak memory.
+- wall time of ``blendopt braking urban_fwd`` (a fresh interpreter, imports included) with Python's
+  bytecode cache (as an installed command runs; kept in a private PYTHONPYCACHEPREFIX under the temp
+  directory after a warm-up run) and without it (``cli_braking_wall_no_bytecode_cache_s``: every module
+  compiled from source, as under PYTHONDONTWRITEBYTECODE=1), and peak memory;
+- the load average while it ran (``load_average_1_5_15``): timings on a busy machine are not comparable.
 
 Run: python benchmarks/bench_simulate.py [--quick]
 """
@@ -25,6 +34,7 @@ import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -33,15 +43,21 @@ import numpy as np
 from blendopt import get_cycle, load_problem, simulate, strategy_names
 from blendopt.cycles import Cycle
 from blendopt.sim import kernels
+from blendopt.sim.simulate import clear_cache
 
 HERE = Path(__file__).resolve().parent
 
 
-def timed(fn, repeats):
-    """Median wall time [s] of ``fn()`` over ``repeats`` runs after one warm-up, and the last result."""
+def timed(fn, repeats, cold: bool = False):
+    """Median wall time [s] of ``fn()`` over ``repeats`` runs after one warm-up, and the last result.
+
+    ``cold``: the simulator's cache of prepared motions is cleared before every run (not timed).
+    """
     out = fn()
     samples = []
     for _ in range(repeats):
+        if cold:
+            clear_cache()
         t = time.perf_counter()
         out = fn()
         samples.append(time.perf_counter() - t)
@@ -85,8 +101,12 @@ def fastsim_part(result: dict, repeats: int) -> None:
             return sd
 
         t_fs, sd = timed(run_fastsim, repeats)
-        t_bw, res = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "backward"), 3 * repeats)
-        t_fw, _ = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "forward", settings=settings_1hz), repeats)
+        t_bw, res = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "backward"), 3 * repeats, cold=True)
+        t_fw, _ = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "forward", settings=settings_1hz), repeats,
+                        cold=True)
+        t_bw_warm, _ = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "backward"), 3 * repeats)
+        t_fw_warm, _ = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "forward", settings=settings_1hz),
+                             repeats)
         d = sd.to_dict()
         p = np.asarray(d["veh"]["history"]["pwr_tractive_watts"], dtype=float)
         tt = np.asarray(d["cyc"]["time_seconds"], dtype=float)
@@ -96,6 +116,8 @@ def fastsim_part(result: dict, repeats: int) -> None:
         result[f"blendopt_zoe_{name}_forward_1hz_s"] = t_fw
         result[f"speedup_backward_vs_fastsim_{name}"] = t_fs / t_bw
         result[f"speedup_forward_1hz_vs_fastsim_{name}"] = t_fs / t_fw
+        result[f"speedup_backward_vs_fastsim_{name}_warm"] = t_fs / t_bw_warm
+        result[f"speedup_forward_1hz_vs_fastsim_{name}_warm"] = t_fs / t_fw_warm
         result[f"fastsim_{name}_traction_energy_kwh"] = e_fs
         result[f"blendopt_zoe_{name}_traction_energy_kwh"] = res.kpis.traction_energy_kwh
     result["fastsim_note"] = ("same car figures (benchmarks/zoe_like.toml), same cycles; FASTSim is forward-facing at "
@@ -151,10 +173,22 @@ def kernel_speedups(problem, wltc, repeats: int) -> dict:
     return out
 
 
-def cli_wall(repeats: int) -> float:
-    """Median wall time [s] of ``python -m blendopt braking urban_fwd`` in a fresh interpreter."""
+def cli_wall(repeats: int, bytecode_cache: bool = True) -> float:
+    """Median wall time [s] of ``python -m blendopt braking urban_fwd`` in a fresh interpreter.
+
+    With ``bytecode_cache`` the modules' compiled bytecode is kept (in a private PYTHONPYCACHEPREFIX, written
+    by a first untimed run), as for an installed command; without it every module is compiled from source.
+    """
     samples = []
     env = dict(os.environ)
+    if bytecode_cache:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(Path(tempfile.gettempdir()) / f"blendopt-bench-pycache-{os.getuid()}")
+        subprocess.run([sys.executable, "-m", "blendopt", "braking", "urban_fwd"], check=True,
+                       stdout=subprocess.DEVNULL, env=env)
+    else:
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
+        env.pop("PYTHONPYCACHEPREFIX", None)
     for _ in range(repeats):
         t = time.perf_counter()
         subprocess.run([sys.executable, "-m", "blendopt", "braking", "urban_fwd"], check=True,
@@ -183,17 +217,20 @@ def main() -> None:
             simulate(problem, strategies[n], wltc)
             samples[n].append(time.perf_counter() - t)
     result["backward_wltc_s"] = {n: statistics.median(s) for n, s in samples.items()}
-    result["backward_wltc_all_s"], _ = timed(lambda: [simulate(problem, strategies[n], wltc) for n in names], reps)
+    result["backward_wltc_cold_s"], _ = timed(lambda: simulate(problem, strategies["series_max_regen"], wltc),
+                                              reps, cold=True)
+    result["backward_wltc_all_s"], _ = timed(lambda: [simulate(problem, strategies[n], wltc) for n in names], reps,
+                                             cold=True)
     result["forward_wltc_10hz_s"], _ = timed(lambda: simulate(problem, "series_max_regen", wltc, "forward"),
-                                             max(5, reps // 3))
+                                             max(5, reps // 3), cold=True)
     s1 = dataclasses.replace(problem.simulation, forward_step_s=1.0)
     result["forward_wltc_1hz_s"], _ = timed(lambda: simulate(problem, "series_max_regen", wltc, "forward",
-                                                             settings=s1), reps)
+                                                             settings=s1), reps, cold=True)
     per_sample = {}
     for factor in (1, 10, 100):
         p = scaled_problem(problem, factor)
         cyc = wltc.repeated(factor) if factor > 1 else wltc
-        t, res = timed(lambda p=p, cyc=cyc: simulate(p, "series_max_regen", cyc), max(3, reps // factor))
+        t, res = timed(lambda p=p, cyc=cyc: simulate(p, "series_max_regen", cyc), max(3, reps // factor), cold=True)
         per_sample[f"{factor}x"] = t / (cyc.time_s.size - 1)
         result[f"soc_range_{factor}x"] = [float(res.trace.soc.min()), float(res.trace.soc.max())]
     result["cost_per_sample_s"] = per_sample
@@ -201,7 +238,9 @@ def main() -> None:
     result.update(kernel_speedups(problem, wltc, reps))
     fastsim_part(result, max(5, reps // 2))
     result["cli_braking_wall_s"] = cli_wall(3 if args.quick else 7)
+    result["cli_braking_wall_no_bytecode_cache_s"] = cli_wall(3 if args.quick else 7, bytecode_cache=False)
     result["peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    result["load_average_1_5_15"] = [round(x, 2) for x in os.getloadavg()]
     result["targets"] = {"backward_wltc_s": 0.0006, "backward_wltc_all_s": 0.003, "forward_wltc_10hz_s": 0.025,
                          "speedup_backward_vs_fastsim_wltc": 50, "speedup_forward_1hz_vs_fastsim_wltc": 4,
                          "cost_per_sample_100x_over_1x": 1.3, "cli_braking_wall_s": 0.35}

@@ -46,7 +46,8 @@ def default_settings(problem) -> SimulationParams:
 
 _SINGLE_RESPLITS = 8  # battery-bound intervals re-split one at a time before the suffix fixed point
 _FIXED_POINT_PASSES = 60
-_CACHE_SIZE = 6  # prepared motions kept (each holds ~30 arrays of the trace's length)
+_CACHE_SIZE = 6  # prepared motions kept (each holds ~30 arrays of the trace's length) ...
+_CACHE_SAMPLES = 400_000  # ... and at most about this many samples in all (the newest is always kept)
 
 
 def _traction_split(problem, force_n, v):
@@ -163,6 +164,17 @@ class _Motion:
 _MOTIONS: dict = {}
 
 
+def clear_cache() -> None:
+    """Forget the prepared motions :func:`simulate` keeps (the last few speed traces it evaluated).
+
+    Strategies simulated on the same cycle share one preparation (wheel force,
+    traction power, braking points and loads); after this, the next run prepares
+    its motion again (a cold run, as the benchmarks time it).
+    """
+    _MOTIONS.clear()
+    _UNIT_PARS.clear()
+
+
 def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
     """The :class:`_Motion` of a speed trace, from a small cache keyed by the objects and the arrays' bytes."""
     t = np.asarray(time_s, dtype=float)
@@ -183,7 +195,8 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
         x.flags.writeable = False
     motion = _Motion(problem, model, t_own, v_own, g_own, mu)
     _MOTIONS[key] = (objects, (t_own, v_own, g_own), motion)
-    while len(_MOTIONS) > _CACHE_SIZE:
+    while len(_MOTIONS) > 1 and (len(_MOTIONS) > _CACHE_SIZE
+                                 or sum(entry[2].n for entry in _MOTIONS.values()) > _CACHE_SAMPLES):
         _MOTIONS.pop(next(iter(_MOTIONS)))
     return motion
 
