@@ -9,7 +9,6 @@ import json
 import math
 import os
 import signal
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +45,8 @@ def atomic_path(path: str | Path):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     _cleanup_on_sigterm()
+    import tempfile  # imported when writing (a read-only command does not pay for it)
+
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     _TEMPS.add(tmp)
@@ -100,6 +101,8 @@ def check_output_dir(path: str | Path, option: str = "--plot") -> Path:
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise BlendoptError(f"{option}: {path}: cannot write in {ancestor}")
     try:  # /proc and read-only file systems pass os.access for root: probe with a real file
+        import tempfile
+
         fd, probe = tempfile.mkstemp(prefix=".blendopt-probe.", dir=ancestor)
         os.close(fd)
         os.unlink(probe)

@@ -13,7 +13,6 @@ strictly (errors name the problem file, the key and the data file's line).
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 import math
@@ -172,6 +171,8 @@ class Table:
         valid = sorted(set(names))
         for name in self.data:
             if name not in valid:
+                import difflib  # only for the error message
+
                 close = difflib.get_close_matches(str(name), valid, n=1, cutoff=0.6)
                 hint = f"; did you mean {close[0]}?" if close else ""
                 raise self.error(str(name), f"unknown key{hint} (valid keys here: {', '.join(valid) or 'none'})")
