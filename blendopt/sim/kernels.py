@@ -327,8 +327,85 @@ def unit_parameters(unit, wheel_radius_m: float) -> np.ndarray:
     return np.array([wheel_radius_m, unit.count, unit.gear_ratio, unit.transmission_efficiency], dtype=float)
 
 
+# --------------------------------------------------------------------------------------------------
+# KPI sums of a trace (blendopt.sim.simulate.kpis; its numpy path is the reference)
+
+N_SUMS = 21  # length of trace_sums' ``out``
+
+
+def trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unmet_b, p_batt, pedal, grip, ece,
+               stab, unmet_tr, empty, mass, out, counts):
+    """The sums over a trace's intervals its KPIs need, in one pass (fills ``out`` and ``counts``).
+
+    ``out``: [0-7] integrals of F v dt [J] of the braking work max(-F_wheel, 0), the traction, the four
+    brakes (friction front, rear, regen front, rear), the unmet traction (demanded less delivered) and
+    the unmet braking; [8, 9] of max(-P, 0) dt and max(P, 0) dt of the battery power [J]; [10] distance
+    [m]; [11] kinetic energy lost while braking, 1/2 m (v_k^2 - v_k+1^2) over braking intervals [J];
+    [12-16] time [s] with the grip, ECE, stability, unmet-traction flags and unmet braking above 1e-9 N;
+    [17] largest pedal compensation [g]; [18] its sum over braking intervals; [19] their number;
+    [20] distance before the first empty-battery interval [m]. ``counts``: rising edges of the grip, ECE
+    and stability flags; [3] the first empty-battery interval (-1: none).
+    """
+    n = dt.shape[0]
+    for i in range(N_SUMS):
+        out[i] = 0.0
+    counts[0] = 0
+    counts[1] = 0
+    counts[2] = 0
+    counts[3] = -1
+    prev_g, prev_e, prev_s = False, False, False
+    pmax = -math.inf
+    for k in range(n):
+        d = dt[k]
+        vdt = vm[k] * d
+        f = wheel_force[k]
+        if f < 0.0:
+            out[0] += -f * vdt
+            out[11] += 0.5 * mass * (v[k] * v[k] - v[k + 1] * v[k + 1])
+            out[18] += pedal[k]
+            out[19] += 1.0
+        out[1] += traction[k] * vdt
+        out[2] += ff[k] * vdt
+        out[3] += fr[k] * vdt
+        out[4] += rf[k] * vdt
+        out[5] += rr[k] * vdt
+        out[6] += (traction[k] - delivered[k]) * vdt
+        out[7] += unmet_b[k] * vdt
+        p = p_batt[k]
+        if p < 0.0:
+            out[8] += -p * d
+        else:
+            out[9] += p * d
+        if counts[3] < 0:
+            if empty[k]:
+                counts[3] = k
+                out[20] = out[10]
+        out[10] += vdt
+        g, e, s = grip[k], ece[k], stab[k]
+        if g:
+            out[12] += d
+            if not prev_g:
+                counts[0] += 1
+        if e:
+            out[13] += d
+            if not prev_e:
+                counts[1] += 1
+        if s:
+            out[14] += d
+            if not prev_s:
+                counts[2] += 1
+        prev_g, prev_e, prev_s = g, e, s
+        if unmet_tr[k]:
+            out[15] += d
+        if unmet_b[k] > 1e-9:
+            out[16] += d
+        if pedal[k] > pmax:
+            pmax = pedal[k]
+    out[17] = pmax if n > 0 else 0.0
+
+
 REFERENCE = {"battery_recursion": battery_recursion, "driver_loop": driver_loop, "lap_pass": lap_pass,
-             "unit_power": unit_power}
+             "unit_power": unit_power, "trace_sums": trace_sums}
 _COMPILED: dict = {}
 
 
@@ -377,5 +454,5 @@ def pack_parameters(battery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return b.ocv.soc.astype(float), (b.ocv.ocv_v * b.cells_series).astype(float), pars
 
 
-__all__ = ["battery_recursion", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters", "unit_parameters",
-           "unit_power"]
+__all__ = ["battery_recursion", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters", "trace_sums",
+           "unit_parameters", "unit_power"]

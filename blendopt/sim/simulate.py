@@ -263,8 +263,6 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         current = np.empty(n)
         volt = np.empty(n)
         run = kernels.kernel("battery_recursion")
-        forces = [f.copy() for f in forces0]
-        grip_b, unmet_b = grip0.copy(), unmet0.copy()
 
         def resplit(j, s):
             """Re-split braking points ``j`` (positions in ``idx``) at SoC ``s`` [-] with the battery-scaled capacity."""
@@ -278,14 +276,18 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
             unmet_b[j] = np.asarray(sp.unmet_n, dtype=float)
             p_regen[idx[j]] = _regen_dc_w(pt, sp.regen_front_n, sp.regen_rear_n, vb[j])
 
-        pos = np.full(n, -1)
-        pos[idx] = np.arange(idx.size)
+        pos = None
         k, s0, single = 0, soc0, 0
         while True:
             k = run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited, current, volt)
             if k < 0:
                 break
             s0 = float(soc[k])
+            if pos is None:  # the first re-split: the strategy's arrays are copied before they change
+                pos = np.full(n, -1)
+                pos[idx] = np.arange(idx.size)
+                forces = [f.copy() for f in forces0]
+                grip_b, unmet_b = grip0.copy(), unmet0.copy()
             if single < _SINGLE_RESPLITS:
                 # a few battery-bound intervals (a start just below the taper): exact, one at a time
                 j = np.array([pos[k]])
@@ -425,43 +427,75 @@ def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: Simulati
 # ---------------------------------------------------------------------------
 
 
-def kpis(trace: Trace, cycle_name: str) -> Kpis:
-    """Thesis KPIs (eqs. 4.1-4.2, Table 4.1) and the simulator's own checks of a trace.
-
-    Energies are sums of F v dt (or U I dt) over the intervals (dot products);
-    events count the rising edges of each flag.
-    """
+def _trace_sums_numpy(trace: Trace):
+    """:func:`blendopt.sim.kernels.trace_sums` in numpy (the reference; used without the compiled kernels)."""
     dt, vm = trace.dt_s, trace.v_mid_mps
     vdt = vm * dt
     unmet_b = trace.unmet_braking_n
-    (braking, traction, fric_front, fric_rear, regen_front, regen_rear, unmet_traction_kwh, unmet_braking_kwh) = (
-        float(x @ vdt) / J_PER_KWH
-        for x in (np.maximum(-trace.wheel_force_n, 0.0), trace.traction_n, trace.friction_front_n,
-                  trace.friction_rear_n, trace.regen_front_n, trace.regen_rear_n,
-                  trace.traction_n - trace.traction_delivered_n, unmet_b))
+    out = [float(x @ vdt) for x in (np.maximum(-trace.wheel_force_n, 0.0), trace.traction_n, trace.friction_front_n,
+                                     trace.friction_rear_n, trace.regen_front_n, trace.regen_rear_n,
+                                     trace.traction_n - trace.traction_delivered_n, unmet_b)]
     p = trace.battery_power_w
-    regen_batt, batt_out = (float(x @ dt) / J_PER_KWH for x in (np.maximum(-p, 0.0), np.maximum(p, 0.0)))
-    regen_tyre = regen_front + regen_rear
-    distance_km = float(np.sum(vdt)) / 1000.0
-    xi = 100.0 * regen_batt / batt_out if batt_out > 0 else 0.0
-    counts, durations = {}, []
-    for key, mask in (("grip", trace.grip_flag), ("ece", trace.ece_flag), ("stability", trace.stability_flag),
-                      ("unmet_traction", trace.unmet_traction), ("unmet_braking", unmet_b > 1e-9)):
+    out += [float(x @ dt) for x in (np.maximum(-p, 0.0), np.maximum(p, 0.0))]
+    braking_mask = trace.wheel_force_n < 0
+    v = trace.speed_mps
+    out += [float(np.sum(vdt)),
+            float(np.sum(np.where(braking_mask, 0.5 * trace.mass_kg * (v[:-1] ** 2 - v[1:] ** 2), 0.0)))]
+    counts = []
+    for i, mask in enumerate((trace.grip_flag, trace.ece_flag, trace.stability_flag, trace.unmet_traction,
+                              unmet_b > 1e-9)):
         if not mask.any():
-            counts[key] = 0
-            durations.append(0.0)
+            out.append(0.0)
+            if i < 3:
+                counts.append(0)
             continue
-        counts[key] = int(np.count_nonzero(mask[1:] & ~mask[:-1])) + int(mask[0])
-        durations.append(float(np.sum(dt[mask])))
-    counts = {k: counts[k] for k in ("grip", "ece", "stability")}
+        out.append(float(np.sum(dt[mask])))
+        if i < 3:
+            counts.append(int(np.count_nonzero(mask[1:] & ~mask[:-1])) + int(mask[0]))
+    pedal = trace.pedal_compensation_g
+    out += [float(pedal.max()) if pedal.size else 0.0, float(np.sum(pedal[braking_mask])),
+            float(np.count_nonzero(braking_mask))]
+    empty = np.nonzero(trace.battery_empty)[0]
+    out.append(float(np.sum(vdt[: empty[0]])) if empty.size else 0.0)
+    counts.append(int(empty[0]) if empty.size else -1)
+    return out, counts
+
+
+def _trace_sums(trace: Trace):
+    """(sums, counts) of :func:`blendopt.sim.kernels.trace_sums`: compiled, or the numpy reference."""
+    if not kernels.jit_enabled():
+        return _trace_sums_numpy(trace)
+    out = np.empty(kernels.N_SUMS)
+    counts = np.empty(4, dtype=np.int64)
+    c = np.ascontiguousarray
+    kernels.kernel("trace_sums")(
+        c(trace.dt_s), c(trace.v_mid_mps), c(trace.speed_mps), c(trace.wheel_force_n), c(trace.traction_n),
+        c(trace.traction_delivered_n), c(trace.friction_front_n), c(trace.friction_rear_n),
+        c(trace.regen_front_n), c(trace.regen_rear_n), c(trace.unmet_braking_n), c(trace.battery_power_w),
+        c(trace.pedal_compensation_g), c(trace.grip_flag), c(trace.ece_flag), c(trace.stability_flag),
+        c(trace.unmet_traction), c(trace.battery_empty), float(trace.mass_kg), out, counts)
+    return out.tolist(), counts.tolist()
+
+
+def kpis(trace: Trace, cycle_name: str) -> Kpis:
+    """Thesis KPIs (eqs. 4.1-4.2, Table 4.1) and the simulator's own checks of a trace.
+
+    Energies are sums of F v dt (or U I dt) over the intervals, events the rising
+    edges of each flag, all in one pass (:func:`blendopt.sim.kernels.trace_sums`).
+    """
+    sums, counts = _trace_sums(trace)
+    (braking, traction, fric_front, fric_rear, regen_front, regen_rear, unmet_traction_kwh,
+     unmet_braking_kwh, regen_batt, batt_out) = (x / J_PER_KWH for x in sums[:10])
+    distance_km = sums[10] / 1000.0
+    kinetic = sums[11] / J_PER_KWH
+    durations = sums[12:17]
+    pedal_max, pedal_sum, n_braking, empty_m = sums[17:21]
+    regen_tyre = regen_front + regen_rear
+    xi = 100.0 * regen_batt / batt_out if batt_out > 0 else 0.0
     err = 0.0
     if trace.reference_speed_mps is not None:
         err = float(np.max(np.abs(trace.reference_speed_mps - trace.speed_mps))) * KMH_PER_MPS
-    braking_mask = trace.wheel_force_n < 0
-    pedal = trace.pedal_compensation_g
-    v = trace.speed_mps
-    kinetic = float(np.sum(np.where(braking_mask, 0.5 * trace.mass_kg * (v[:-1] ** 2 - v[1:] ** 2), 0.0))) / J_PER_KWH
-    empty = np.nonzero(trace.battery_empty)[0]
+    empty = counts[3]
     return Kpis(
         cycle=cycle_name,
         distance_km=distance_km,
@@ -482,17 +516,17 @@ def kpis(trace: Trace, cycle_name: str) -> Kpis:
         soc_end=float(trace.soc[-1]),
         axle_energy_kwh=AxleEnergy(friction_front=fric_front, friction_rear=fric_rear, regen_front=regen_front,
                                    regen_rear=regen_rear),
-        violations=Counts(**counts),
+        violations=Counts(*counts[:3]),
         violation_duration_s=Counts(*durations[:3]),
         max_speed_error_kmh=err,
-        pedal_compensation_max_g=float(pedal.max()) if pedal.size else 0.0,
-        pedal_compensation_mean_g=float(pedal[braking_mask].mean()) if braking_mask.any() else 0.0,
+        pedal_compensation_max_g=pedal_max,
+        pedal_compensation_mean_g=pedal_sum / n_braking if n_braking > 0 else 0.0,
         unmet_traction_s=durations[3],
         unmet_traction_kwh=unmet_traction_kwh,
         unmet_braking_kwh=unmet_braking_kwh,
         unmet_braking_s=durations[4],
-        battery_empty_at_s=float(trace.time_s[empty[0]]) if empty.size else None,
-        battery_empty_at_km=float(np.sum((vm * dt)[: empty[0]])) / 1000.0 if empty.size else None,
+        battery_empty_at_s=float(trace.time_s[empty]) if empty >= 0 else None,
+        battery_empty_at_km=empty_m / 1000.0 if empty >= 0 else None,
     )
 
 

@@ -97,3 +97,21 @@ def test_a_changed_problem_is_not_served_from_the_cache(urban):
     assert heavy.kpis.traction_energy_kwh > light.kpis.traction_energy_kwh * 1.05
     again = simulate(urban, "series_fwd", cycle)
     assert _numbers(again.kpis) == _numbers(light.kpis)
+
+
+@pytest.mark.skipif(not kernels.jit_enabled(), reason="numba not installed or BLENDOPT_NO_JIT set")
+@pytest.mark.parametrize("soc0", [None, 0.205])
+def test_trace_sums_kernel_is_the_numpy_reference(urban, soc0):
+    """Every strategy, both modes, mid-window and at the discharge floor (the battery runs empty: the
+    first empty interval and the distance before it): the compiled KPI sums are the numpy ones to
+    round-off, and the event counts are equal."""
+    settings = urban.simulation if soc0 is None else dataclasses.replace(urban.simulation, initial_soc=soc0)
+    for mode in ("backward", "forward"):
+        for name in strategy_names(urban):
+            trace = simulate(urban, name, get_cycle("wltc3b"), mode, settings=settings).trace
+            ref, ref_counts = sim._trace_sums_numpy(trace)
+            got, got_counts = sim._trace_sums(trace)
+            assert got_counts == ref_counts, (mode, name)
+            np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-9, err_msg=f"{mode} {name}")
+            if soc0 is not None and mode == "backward":
+                assert ref_counts[3] >= 0, "the battery should run empty from 0.205"
