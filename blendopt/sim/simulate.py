@@ -47,7 +47,7 @@ def default_settings(problem) -> SimulationParams:
 _SINGLE_RESPLITS = 8  # battery-bound intervals re-split one at a time before the suffix fixed point
 _FIXED_POINT_PASSES = 60
 _CACHE_SIZE = 6  # prepared motions kept (each holds ~30 arrays of the trace's length) ...
-_CACHE_SAMPLES = 400_000  # ... and at most about this many samples in all (the newest is always kept)
+_CACHE_SAMPLES = 200_000  # ... and at most about this many samples in all (~50 MB; the newest is always kept)
 
 
 def _traction_split(problem, force_n, v):
