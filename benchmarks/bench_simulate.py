@@ -19,7 +19,8 @@ In one run, medians of interleaved repeats:
   bytecode cache (as an installed command runs; kept in a private PYTHONPYCACHEPREFIX under the temp
   directory after a warm-up run) and without it (``cli_braking_wall_no_bytecode_cache_s``: every module
   compiled from source, as under PYTHONDONTWRITEBYTECODE=1), and peak memory;
-- the load average while it ran (``load_average_1_5_15``): timings on a busy machine are not comparable.
+- the load average while it ran (``load_average_1_5_15``): wall times on a busy machine are not comparable,
+  so ``cpu_time_s`` gives the same runs' median CPU time (process time; user + system for the CLI).
 
 Run: python benchmarks/bench_simulate.py [--quick]
 """
@@ -48,19 +49,27 @@ from blendopt.sim.simulate import clear_cache
 HERE = Path(__file__).resolve().parent
 
 
-def timed(fn, repeats, cold: bool = False):
+CPU: dict = {}  # label -> median CPU time [s] of the same runs (less sensitive to a busy machine than wall time)
+
+
+def timed(fn, repeats, cold: bool = False, label: str | None = None):
     """Median wall time [s] of ``fn()`` over ``repeats`` runs after one warm-up, and the last result.
 
     ``cold``: the simulator's cache of prepared motions is cleared before every run (not timed).
+    ``label``: the median process CPU time of the runs is kept in :data:`CPU` under it.
     """
     out = fn()
-    samples = []
+    samples, cpu = [], []
     for _ in range(repeats):
         if cold:
             clear_cache()
+        c = time.process_time()
         t = time.perf_counter()
         out = fn()
         samples.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    if label:
+        CPU[label] = statistics.median(cpu)
     return statistics.median(samples), out
 
 
@@ -100,10 +109,11 @@ def fastsim_part(result: dict, repeats: int) -> None:
             sd.run()
             return sd
 
-        t_fs, sd = timed(run_fastsim, repeats)
-        t_bw, res = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "backward"), 3 * repeats, cold=True)
+        t_fs, sd = timed(run_fastsim, repeats, label=f"fastsim_{name}_s")
+        t_bw, res = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "backward"), 3 * repeats, cold=True,
+                          label=f"blendopt_zoe_{name}_backward_s")
         t_fw, _ = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "forward", settings=settings_1hz), repeats,
-                        cold=True)
+                        cold=True, label=f"blendopt_zoe_{name}_forward_1hz_s")
         t_bw_warm, _ = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "backward"), 3 * repeats)
         t_fw_warm, _ = timed(lambda cyc=cyc: simulate(zoe, "series_fwd", cyc, "forward", settings=settings_1hz),
                              repeats)
@@ -174,7 +184,8 @@ def kernel_speedups(problem, wltc, repeats: int) -> dict:
 
 
 def cli_wall(repeats: int, bytecode_cache: bool = True) -> float:
-    """Median wall time [s] of ``python -m blendopt braking urban_fwd`` in a fresh interpreter.
+    """Median wall time [s] of ``python -m blendopt braking urban_fwd`` in a fresh interpreter (its median CPU
+    time, user + system, is kept in :data:`CPU`).
 
     With ``bytecode_cache`` the modules' compiled bytecode is kept (in a private PYTHONPYCACHEPREFIX, written
     by a first untimed run), as for an installed command; without it every module is compiled from source.
@@ -189,11 +200,16 @@ def cli_wall(repeats: int, bytecode_cache: bool = True) -> float:
     else:
         env["PYTHONDONTWRITEBYTECODE"] = "1"
         env.pop("PYTHONPYCACHEPREFIX", None)
+    cpu = []
     for _ in range(repeats):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
         subprocess.run([sys.executable, "-m", "blendopt", "braking", "urban_fwd"], check=True,
                        stdout=subprocess.DEVNULL, env=env)
         samples.append(time.perf_counter() - t)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+    CPU["cli_braking_wall_s" if bytecode_cache else "cli_braking_wall_no_bytecode_cache_s"] = statistics.median(cpu)
     return statistics.median(samples)
 
 
@@ -209,23 +225,27 @@ def main() -> None:
     names = strategy_names(problem)
     strategies = {n: __import__("blendopt").make_strategy(n, problem) for n in names}
     samples: dict = {n: [] for n in names}
+    cpu: dict = {n: [] for n in names}
     for n in names:
         simulate(problem, strategies[n], wltc)  # warm-up (compiles the kernels)
     for _ in range(reps):  # interleaved
         for n in names:
+            c = time.process_time()
             t = time.perf_counter()
             simulate(problem, strategies[n], wltc)
             samples[n].append(time.perf_counter() - t)
+            cpu[n].append(time.process_time() - c)
     result["backward_wltc_s"] = {n: statistics.median(s) for n, s in samples.items()}
+    CPU["backward_wltc_s"] = {n: statistics.median(s) for n, s in cpu.items()}
     result["backward_wltc_cold_s"], _ = timed(lambda: simulate(problem, strategies["series_max_regen"], wltc),
-                                              reps, cold=True)
+                                              reps, cold=True, label="backward_wltc_cold_s")
     result["backward_wltc_all_s"], _ = timed(lambda: [simulate(problem, strategies[n], wltc) for n in names], reps,
-                                             cold=True)
+                                             cold=True, label="backward_wltc_all_s")
     result["forward_wltc_10hz_s"], _ = timed(lambda: simulate(problem, "series_max_regen", wltc, "forward"),
-                                             max(5, reps // 3), cold=True)
+                                             max(5, reps // 3), cold=True, label="forward_wltc_10hz_s")
     s1 = dataclasses.replace(problem.simulation, forward_step_s=1.0)
     result["forward_wltc_1hz_s"], _ = timed(lambda: simulate(problem, "series_max_regen", wltc, "forward",
-                                                             settings=s1), reps, cold=True)
+                                                             settings=s1), reps, cold=True, label="forward_wltc_1hz_s")
     per_sample = {}
     for factor in (1, 10, 100):
         p = scaled_problem(problem, factor)
@@ -241,6 +261,11 @@ def main() -> None:
     result["cli_braking_wall_no_bytecode_cache_s"] = cli_wall(3 if args.quick else 7, bytecode_cache=False)
     result["peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     result["load_average_1_5_15"] = [round(x, 2) for x in os.getloadavg()]
+    result["cpu_time_s"] = CPU  # the same runs' CPU time, for a machine shared with other work
+    if "fastsim_wltc_s" in CPU:
+        result["cpu_speedup_backward_vs_fastsim_wltc"] = CPU["fastsim_wltc_s"] / CPU["blendopt_zoe_wltc_backward_s"]
+        result["cpu_speedup_forward_1hz_vs_fastsim_wltc"] = (CPU["fastsim_wltc_s"]
+                                                             / CPU["blendopt_zoe_wltc_forward_1hz_s"])
     result["targets"] = {"backward_wltc_s": 0.0006, "backward_wltc_all_s": 0.003, "forward_wltc_10hz_s": 0.025,
                          "speedup_backward_vs_fastsim_wltc": 50, "speedup_forward_1hz_vs_fastsim_wltc": 4,
                          "cost_per_sample_100x_over_1x": 1.3, "cli_braking_wall_s": 0.35}
