@@ -88,9 +88,13 @@ def strategy_names(problem=None, tables: bool = False) -> list[str]:
 
 def unknown_strategy(name: object, names: list[str]) -> BlendoptError:
     """The error for an unknown strategy name, with the closest valid one."""
-    close = difflib.get_close_matches(str(name), names, n=1, cutoff=0.5)
+    if not isinstance(name, str):  # e.g. make_strategy(problem, name): never echo a whole object
+        return BlendoptError(f"strategy: expected a strategy name (make_strategy(name, problem)), "
+                             f"got a {type(name).__name__}")
+    close = difflib.get_close_matches(name, names, n=1, cutoff=0.5)
     hint = f"; did you mean {close[0]}?" if close else ""
-    return BlendoptError(f"strategy: expected one of {', '.join(names)}, got {name!r}{hint}")
+    text = repr(name) if len(name) <= 60 else repr(name[:57] + "...")
+    return BlendoptError(f"strategy: expected one of {', '.join(names)}, got {text}{hint}")
 
 
 def make_strategy(name: str, problem, capacity: RegenCapacity | None = None, load_state: str | None = None,

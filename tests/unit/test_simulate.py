@@ -94,3 +94,17 @@ def test_empty_battery_strands_the_forward_car(urban):
 
 def test_urban_strategy_list_is_the_problems(urban):
     assert URBAN_STRATEGIES == strategy_names(urban)
+
+
+def test_make_strategy_errors_are_one_short_line(urban):
+    from blendopt.errors import BlendoptError
+    from blendopt.strategies import make_strategy
+
+    with pytest.raises(BlendoptError) as exc:
+        make_strategy(urban, "friction")  # arguments swapped: the Problem's repr is thousands of characters
+    assert str(exc.value) == "strategy: expected a strategy name (make_strategy(name, problem)), got a Problem"
+    with pytest.raises(BlendoptError, match="did you mean series_ideal") as exc:
+        make_strategy("series_idael", urban)
+    with pytest.raises(BlendoptError) as exc:
+        make_strategy("x" * 5000, urban)
+    assert len(str(exc.value)) < 300 and "\n" not in str(exc.value)
