@@ -589,10 +589,11 @@ def test_single_step_bound_equals_the_nlp_in_the_convex_case(problems, v0_kmh, d
     eta_t eta v R* dt. Tolerances: Clarabel's 1e-7 relative (REL_TOL) for the bound; IPOPT's constraint tolerance
     (1e-8 in kN) gives R to 1e-5 N, so 1e-6 relative for the NLP.
 
-    Where R13H's minimum-rate ceiling binds (120 km/h, 0.2 g) the two differ by design: the tables (and their NLP)
-    keep the rule at both load conventions (the brakes' braking rate and the car's deceleration with the road
-    loads), the bound in the regulation's frame only, a superset; there the NLP takes the intersection's
-    ceiling and stays below the bound."""
+    Where R13H's minimum-rate ceiling binds (120 km/h, 0.2 g) the tables (and their NLP) keep the rule in two
+    frames (the regulation's Annex 5 loads at the brakes' rate, and the physical loads at the car's deceleration
+    with the road loads), the bound in the regulation's frame only. For this car the regulation's frame is the
+    tighter one for the ceiling (k(z) and the front load both grow with the rate, and z_vehicle > z_brakes), so
+    the two agree there too: R* = k(z_b) N1(z_b), N1 = P (b + z_b h)/l, checked by hand below."""
     from blendopt.design.nlp import PointNLP
     from blendopt.design.reduce import DesignSpec, reduce_points
 
@@ -625,9 +626,11 @@ def test_single_step_bound_equals_the_nlp_in_the_convex_case(problems, v0_kmh, d
     assert sol.x_n[2] == pytest.approx(r_star, abs=1e-3)
     assert sol.stored_w * dt / 3.6e6 == pytest.approx(per_n * r_star, rel=1e-6)
     if binding == "ece":
-        assert sol.stored_w * dt / 3.6e6 < res.recoverable_energy_kwh
-        assert res.recoverable_energy_kwh <= per_n * min(cap, demand) * (1 + REL_TOL)
-        return
+        st = pb.vehicle.load_states[pb.vehicle.design_load_state]
+        l, a, h = pb.vehicle.wheelbase_m, st.cg_to_front_axle_m, st.cg_height_m
+        z_b = demand / model.weight_n
+        k = 0.2 + (z_b - 0.1) / 0.85  # eq. 1.13 for every k: the axle locking first may use at most this
+        assert ceiling == pytest.approx(k * model.weight_n * (l - a + z_b * h) / l, rel=1e-9)
     assert res.recoverable_energy_kwh == pytest.approx(per_n * r_star, rel=REL_TOL)
     assert sol.stored_w * dt / 3.6e6 == pytest.approx(res.recoverable_energy_kwh, rel=2e-6)
 
