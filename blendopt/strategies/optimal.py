@@ -31,6 +31,7 @@ import numpy as np
 
 from blendopt.errors import BlendoptError
 from blendopt.lut import LookupTable
+from blendopt.physics.limits import RegenLimits
 from blendopt.strategies.base import BrakeSplit, OperatingPoint, Strategy, enforce_grip
 from blendopt.units import KMH_PER_MPS
 
@@ -155,17 +156,64 @@ class OptimalTable(Strategy):
         ff, fr, rf, rr = apply_table(self.table, self.architecture, self.brakes.front_share, z, point.speed_mps,
                                      point.soc, point.mu, demand_n)
         if cap_front_n is not None and cap_rear_n is not None:
-            # the simulator's own limits (e.g. the battery pass): regen above them goes to friction
-            rf2, rr2 = np.minimum(rf, cap_front_n), np.minimum(rr, cap_rear_n)
-            extra = (rf - rf2) + (rr - rr2)
-            if np.any(extra > 0):
-                fric = ff + fr
-                share = np.where(fric > 0, ff / np.where(fric > 0, fric, 1.0), self.brakes.front_share)
-                if self.architecture == "parallel":
-                    share = np.full_like(fric, self.brakes.front_share)
-                ff, fr = ff + share * extra, fr + (1.0 - share) * extra
-            rf, rr = rf2, rr2
+            cap_f, cap_r = np.broadcast_arrays(np.asarray(cap_front_n, float), np.asarray(cap_rear_n, float))
+            if isinstance(self.capacity, RegenLimits):
+                ff, fr, rf, rr = self._fit_limits(point.speed_mps, ff, fr, rf, rr, cap_f, cap_r)
+            else:  # per-axle capacities only: regen above them goes to that axle's friction
+                rf2, rr2 = np.minimum(rf, cap_f), np.minimum(rr, cap_r)
+                ff, fr, rf, rr = ff + (rf - rf2), fr + (rr - rr2), rf2, rr2
         return BrakeSplit(ff, fr, rf, rr)
+
+    def _fit_limits(self, v, ff, fr, rf, rr, cap_f, cap_r, iterations: int = 60):
+        """The table's split inside the simulator's limits, each axle's total force unchanged where possible.
+
+        The capacities the simulator passes are the motor limits scaled by one factor to the battery's
+        charge power (:meth:`RegenLimits.scale_to_battery`); the battery limits the two axles' DC power
+        jointly, not per axle, so the table's own (certified) front/rear regen ratio may exceed one axle's
+        scaled capacity while its total power fits. Regen is therefore clipped to each axle's motor limit,
+        then, where the DC power still exceeds what the scaled capacities draw (the battery's limit), a
+        total Delta is removed by bisection, front phi Delta and rear (1 - phi) Delta (phi: the friction
+        line's front share, parallel; the regen's own front share, series) and each axle's friction takes
+        back exactly what its motors gave up: the axle forces, and with them grip, ECE R13H and stability,
+        stay the table's. (Before, regen above each scaled capacity went to the friction line: on the SC19
+        near a full battery that moved up to 30 N to the rear and broke the stability rule 33 times.)
+        """
+        v = np.broadcast_to(np.asarray(v, float), rf.shape)
+        m_f, m_r = self.capacity.motor_limits_n(v)
+        m_f, m_r = np.broadcast_to(m_f, rf.shape), np.broadcast_to(m_r, rf.shape)
+        parallel = self.architecture == "parallel"
+        line = self.brakes.front_share
+
+        def to_friction(ff, fr, x_f, x_r):
+            if parallel:  # the hydraulic line takes it: friction stays on K_b
+                return ff + line * (x_f + x_r), fr + (1.0 - line) * (x_f + x_r)
+            return ff + x_f, fr + x_r  # brake-by-wire: each axle's friction takes its own motors' share
+
+        rf2, rr2 = np.minimum(rf, m_f), np.minimum(rr, m_r)
+        ff, fr = to_friction(ff, fr, rf - rf2, rr - rr2)
+        rf, rr = rf2, rr2
+        p_max = -self.capacity.dc_power_w(np.minimum(cap_f, m_f), np.minimum(cap_r, m_r), v)
+        over = -self.capacity.dc_power_w(rf, rr, v) > p_max * (1 + 1e-12) + 1e-9
+        if not np.any(over):
+            return ff, fr, rf, rr
+        tot = rf + rr
+        phi = np.full_like(rf, line) if parallel else np.where(tot > 0, rf / np.where(tot > 0, tot, 1.0), 0.5)
+
+        def removed(delta):
+            x_f = np.minimum(phi * delta, rf)
+            x_r = np.minimum(delta - x_f, rr)
+            x_f = np.minimum(delta - x_r, rf)  # the rear ran out: the rest from the front
+            return x_f, x_r
+
+        lo, hi = np.zeros_like(rf), np.where(over, tot, 0.0)
+        for _ in range(iterations):  # the smallest Delta whose DC power fits (DC power rises with force)
+            mid = 0.5 * (lo + hi)
+            x_f, x_r = removed(mid)
+            fits = -self.capacity.dc_power_w(rf - x_f, rr - x_r, v) <= p_max
+            hi, lo = np.where(fits, mid, hi), np.where(fits, lo, mid)
+        x_f, x_r = removed(np.where(over, hi, 0.0))
+        ff, fr = to_friction(ff, fr, x_f, x_r)
+        return ff, fr, rf - x_f, rr - x_r
 
 
 class OptimalSeries(OptimalTable):

@@ -174,3 +174,37 @@ def test_endurance_order_of_table_5_5_holds_with_optimal_last(sc19):
     assert eta["accel_pedal"] < eta["brake_0p6g"] < eta["brake_0p8g"] <= run.kpis.braking_efficiency_pct
     s = corners.corner_braking_summary(sc19, run.trace, corners.interval_lateral_mps2(cycle))
     assert s["front"]["intervals"] == 0 and s["rear"]["intervals"] == 0
+    # the certified table breaks no rule on the lap, also near a full battery where the charge limit binds
+    # (before the joint battery cut: 23 ECE and 33 stability events in the first laps, SoC 0.99)
+    assert (run.kpis.violations.grip, run.kpis.violations.ece, run.kpis.violations.stability) == (0, 0, 0)
+
+
+def test_battery_cut_keeps_every_axle_force_and_fits_the_charge_limit(coarse, table):
+    # near a full battery the simulator passes the motor limits scaled by one factor to the charge power; the
+    # table's own front/rear regen ratio may exceed one axle's scaled share while the total fits. The cut must
+    # (1) keep the DC power within what the battery accepts, (2) keep each axle's total force (the rules act on
+    # those), (3) keep friction on the 70:30 line, (4) store the charge limit's power where it binds.
+    strat = make_strategy("optimal", coarse, table=table)
+    cap = strat.capacity
+    v = np.array([8.0, 10.0, 12.0, 15.0])
+    soc = np.full(4, 0.993)
+    demand = np.array([1500.0, 1650.0, 1700.0, 1400.0])
+    free = strat.split_force(demand, v, soc, 2.0, capacity=cap.motor_limits_n(v))
+    p_free = -cap.dc_power_w(free.regen_front_n, free.regen_rear_n, v)
+    assert np.all(p_free > 5e3)
+    # a charge limit 25 % below what the table's split draws at three points (as the simulator's battery pass
+    # at a SoC between two table nodes), above it at the fourth
+    p_max = p_free * np.array([0.75, 0.75, 0.75, 1.2])
+    m_f, m_r = cap.motor_limits_n(v)
+    scaled = cap.scale_to_battery(m_f, m_r, v, p_max)
+    cut = strat.split_force(demand, v, soc, 2.0, capacity=scaled)
+    p_cut = -cap.dc_power_w(cut.regen_front_n, cut.regen_rear_n, v)
+    binding = p_free > p_max
+    assert np.all(p_cut <= p_max * (1 + 1e-9) + 1e-6)
+    np.testing.assert_allclose(p_cut[binding], p_max[binding], rtol=1e-6)
+    f1 = lambda x: np.asarray(x.friction_front_n) + np.asarray(x.regen_front_n)  # noqa: E731
+    f2 = lambda x: np.asarray(x.friction_rear_n) + np.asarray(x.regen_rear_n)  # noqa: E731
+    np.testing.assert_allclose(f1(cut), f1(free), atol=1e-6)
+    np.testing.assert_allclose(f2(cut), f2(free), atol=1e-6)
+    fric = np.asarray(cut.friction_front_n) + np.asarray(cut.friction_rear_n)
+    np.testing.assert_allclose(np.asarray(cut.friction_front_n), 0.7 * fric, atol=1e-6)
