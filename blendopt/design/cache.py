@@ -33,7 +33,7 @@ def cache_dir() -> Path:
     return base / "blendopt"
 
 
-DESIGN_REVISION = 9  # bump when the designer's output changes for the same problem and version
+DESIGN_REVISION = 10  # bump when the designer's output changes for the same problem and version
 
 
 def cache_key(problem, architecture: str, kind: str = "grid") -> str:

@@ -35,6 +35,7 @@ from blendopt.design.reduce import (
     Tightening,
     ideal_fallback_n,
     reduce_points,
+    stability_active,
     stored_power_w,
     unit_infos,
 )
@@ -340,8 +341,22 @@ def grip_edge_tightening(problem, spec: DesignSpec, axes, margin_n: float = RULE
         from blendopt.design.certify import certify_points
 
         infeasible = ~certify_points(problem, red).feasible.reshape(shape)
-    near = binary_dilation(infeasible, structure=np.ones((3,) * len(shape), bool)).ravel()
+    cube = np.ones((3,) * len(shape), bool)
+    near = binary_dilation(infeasible, structure=cube).ravel()
     edge = near & red.axles_feasible & ~infeasible.ravel()
+    unit_edge = {}
+    if parallel:
+        # a unit's regen adds force to its own axle only (friction on the K_b line drops on both axles), so only
+        # the units on an axle the K_b line alone over-brakes at an infeasible neighbour are pinned; a rear motor
+        # next to cells where only the front is over its limit keeps its regen (it unloads the front)
+        over = _kb_line_over_axles(problem, spec, red)
+        for info in unit_infos(problem):
+            mine = over[info.axle] | ~(over["front"] | over["rear"])  # no axle named: pin every unit
+            mask = binary_dilation(infeasible & mine.reshape(shape), structure=cube).ravel()
+            unit_edge[info.index] = mask & red.axles_feasible & ~infeasible.ravel()
+        edge = np.zeros_like(edge)
+        for m in unit_edge.values():
+            edge |= m
     lo, hi = red.f1_lo_n, red.f1_hi_n
     target = np.clip(red.f1_target_n + margin_n, lo, hi)
     width = np.maximum(hi - lo, 0.0)
@@ -353,7 +368,18 @@ def grip_edge_tightening(problem, spec: DesignSpec, axes, margin_n: float = RULE
     if parallel:
         tight.lo_n[:] = m_lo
         tight.hi_n[:] = m_hi
-        tight.cap_n[:, edge] = 1e9  # no regen: friction on the K_b line alone
+        for i, m in unit_edge.items():
+            tight.cap_n[i, m] = 1e9  # no regen from this unit: its axle's friction on the K_b line alone
+        if spec.stability_margin != "every":
+            # the rear-not-above-front rule holds only on R13H's range of braking rate: a cell outside it that shares
+            # a grid box with one inside keeps the front at or above the ideal split too, else interpolating its
+            # rear-heavy split breaks the rule inside the range (SC19 robust table: up to 17.7 N at 0.89 g)
+            reg = problem.regulation
+            act = [stability_active(reg, spec.stability_margin, r) for r in (red.z_brake_g, red.z_vehicle_g)]
+            near_act = binary_dilation((act[0] | act[1]).reshape(shape), structure=cube).ravel()
+            border = near_act & ~(act[0] & act[1]) & red.axles_feasible
+            floor = np.minimum(red.f1_target_n + margin_n, hi) - lo
+            tight.lo_n[:] = np.where(border, np.maximum(tight.lo_n, floor), tight.lo_n)
     else:
         tight.lo_n[:] = np.where(edge, target - lo, m_lo)
         tight.hi_n[:] = np.where(edge, hi - target, m_hi)
@@ -365,6 +391,29 @@ def grip_edge_tightening(problem, spec: DesignSpec, axes, margin_n: float = RULE
         m_v = motor_chord_margin_n(problem, info, axes[1].values / KMH_PER_MPS)
         tight.cap_n[info.index] += np.broadcast_to(m_v.reshape(speed_shape), shape).ravel()
     return tight, edge
+
+
+def _kb_line_over_axles(problem, spec: DesignSpec, red) -> dict:
+    """Per point, whether friction on the K_b line alone (no regen) breaks a rule of the front or the rear axle.
+
+    Front: its grip or ECE R13H minimum-rate rule; rear: its grip, minimum
+    rate or the stability rule (rear utilisation above front). Evaluated with
+    the independent checker's rules (:func:`blendopt.design.check.check_forces`).
+    """
+    from blendopt.design.check import RULES, check_forces
+
+    phi = problem.brakes.front_share
+    d = red.demand_n
+    zero = np.zeros_like(d)
+    meta = {"design": spec.as_dict(), "architecture": spec.architecture}
+    amt = check_forces(problem, meta, red.decel_g, red.speed_mps, red.soc, red.mu, phi * d, (1 - phi) * d,
+                       zero, zero)
+
+    def any_of(*rules):
+        return np.any([amt[RULES.index(r)] > 1e-9 for r in rules], axis=0)
+
+    return {"front": any_of("front_grip", "front_min_rate"),
+            "rear": any_of("rear_grip", "rear_min_rate", "stability")}
 
 
 CHORD_SAMPLES = 2001  # speeds per interval at which the chord's excess over the motor envelope is evaluated

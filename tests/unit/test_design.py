@@ -279,6 +279,74 @@ def test_stability_margin_every_never_brakes_the_rear_beyond_its_ideal_share(tmp
     assert res["regulation"][1] >= res["every"][1]
 
 
+@pytest.fixture(scope="module")
+def awd_parallel(tmp_path_factory):
+    """A coarse urban_awd parallel table reaching the K_b line's front grip limit (mu 0.6 and 1.0)."""
+    tmp = tmp_path_factory.mktemp("awd_parallel")
+    pb = coarse(tmp, "urban_awd", step=0.05, speeds="[0.0, 40.0, 100.0]", soc="[0.5, 0.78]", mu="[0.6, 1.0]")
+    return pb, design_table(pb, "parallel", "grid", check_points=2000)
+
+
+def test_parallel_edge_keeps_the_rear_motor_where_only_the_front_is_over_grip(awd_parallel):
+    """Next to a cell where friction on the K_b line alone over-brakes the front (phi D > mu Fz1, by hand from
+    the axle loads), front regen would add (1 - phi) r to that excess between the cells and stays off; rear
+    regen unloads the front (the K_b friction drops by phi r there) and is kept. The final check still finds
+    nothing over 1 N."""
+    from blendopt.physics.vehicle import VehicleModel
+
+    pb, table = awd_parallel
+    assert table.meta["check"]["over_1_n"] == 0, table.meta["check"]
+    model = VehicleModel.from_problem(pb)
+    phi = pb.brakes.front_share
+    grids = np.meshgrid(*(a.values for a in table.axes), indexing="ij")
+    z, v_kmh, _, mu = (g for g in grids)
+    v = v_kmh / 3.6
+    demand = np.maximum(model.mass_kg * model.g * z - model.road_load_n(v), 0.0)
+    fz1, fz2 = model.axle_loads_n((demand + model.road_load_n(v)) / model.mass_kg, v)
+    front_over = phi * demand > mu * fz1
+    rear_over = (1 - phi) * demand > mu * fz2
+    only_front = front_over & ~rear_over
+    names = [o.name for o in table.outputs]
+    vals = table.values
+    rf, rr = vals[..., names.index("regen_front_n")], vals[..., names.index("regen_rear_n")]
+    feas = np.asarray(table.feasible)
+    # feasible cells one decel node below an infeasible cell where only the front is over, same speed, SoC, grip
+    edge = feas[:-1] & only_front[1:] & ~feas[1:]
+    assert edge.any()
+    assert np.all(rf[:-1][edge] <= 1e-6)
+    assert (rr[:-1][edge] > 100.0).any()  # the old blanket pin gave 0 N here
+
+
+def test_parallel_cells_beside_the_stability_range_keep_the_ideal_split(awd_parallel):
+    """With the regulation's margin, rear above its ideal share is allowed only outside 0.15-0.8 g; a cell
+    outside the range that shares a grid box with one inside keeps F1 >= the ideal split (regulation frame:
+    D (b + z_b h) / l by hand), else a point inside the range between them breaks the rule."""
+    pb, table = awd_parallel
+    from blendopt.physics.vehicle import VehicleModel
+
+    model = VehicleModel.from_problem(pb)
+    lo_s, hi_s = pb.regulation.stability_decel_range_g
+    names = [o.name for o in table.outputs]
+    vals = table.values
+    f1 = vals[..., names.index("regen_front_n")] + vals[..., names.index("friction_front_n")]
+    total = sum(vals[..., names.index(k)] for k in ("regen_front_n", "regen_rear_n", "friction_front_n",
+                                                        "friction_rear_n"))
+    zb = total / (model.mass_kg * model.g)
+    ideal = total * (model.b_m + zb * model.h_m) / model.l_m
+    inside = (zb >= lo_s) & (zb <= hi_s)
+    feas = np.asarray(table.feasible)
+    # outside the range, with the next decel node inside it (or the previous one), same speed, SoC, grip
+    above = np.zeros_like(feas)
+    above[1:] = ~inside[1:] & inside[:-1] & feas[1:] & (zb[1:] > hi_s)
+    below = np.zeros_like(feas)
+    below[:-1] = ~inside[:-1] & inside[1:] & feas[:-1] & (zb[:-1] < lo_s) & (total[:-1] > 0)
+    for m in (above, below):
+        assert m.any()
+        assert np.all(f1[m] >= ideal[m] - 1e-3), float(np.min((f1 - ideal)[m]))
+    assert (f1[feas & ~inside & ~above & ~below & (total > 0)] < ideal[feas & ~inside & ~above & ~below
+                                                                       & (total > 0)] - 1.0).any()
+
+
 # ---------------------------------------------------------------------------
 # Strategies, cache and CLI
 # ---------------------------------------------------------------------------
