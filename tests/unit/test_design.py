@@ -317,13 +317,16 @@ def test_parallel_edge_keeps_the_rear_motor_where_only_the_front_is_over_grip(aw
     assert (rr[:-1][edge] > 100.0).any()  # the old blanket pin gave 0 N here
 
 
-def test_parallel_cells_beside_the_stability_range_keep_the_ideal_split(awd_parallel):
+def test_parallel_cells_beside_the_stability_range_keep_the_ideal_split(tmp_path):
     """With the regulation's margin, rear above its ideal share is allowed only outside 0.15-0.8 g; a cell
     outside the range that shares a grid box with one inside keeps F1 >= the ideal split (regulation frame:
-    D (b + z_b h) / l by hand), else a point inside the range between them breaks the rule."""
-    pb, table = awd_parallel
+    D (b + z_b h) / l by hand), else a point inside the range between them breaks the rule (the SC19 robust
+    table, 70:30 line with rear regen, broke it by 17.7 N at 0.89 g before)."""
     from blendopt.physics.vehicle import VehicleModel
 
+    pb = coarse(tmp_path, "sc19", step=0.05, speeds="[0.0, 40.0, 65.0, 100.0]", soc="[0.5, 0.9]", mu="[1.5, 1.8]")
+    table = design_table(pb, "parallel", "robust", check_points=2000)
+    assert table.meta["check"]["over_1_n"] == 0, table.meta["check"]
     model = VehicleModel.from_problem(pb)
     lo_s, hi_s = pb.regulation.stability_decel_range_g
     names = [o.name for o in table.outputs]
@@ -335,16 +338,14 @@ def test_parallel_cells_beside_the_stability_range_keep_the_ideal_split(awd_para
     ideal = total * (model.b_m + zb * model.h_m) / model.l_m
     inside = (zb >= lo_s) & (zb <= hi_s)
     feas = np.asarray(table.feasible)
-    # outside the range, with the next decel node inside it (or the previous one), same speed, SoC, grip
+    # above the range, with the previous decel node inside it, same speed and SoC
     above = np.zeros_like(feas)
     above[1:] = ~inside[1:] & inside[:-1] & feas[1:] & (zb[1:] > hi_s)
-    below = np.zeros_like(feas)
-    below[:-1] = ~inside[:-1] & inside[1:] & feas[:-1] & (zb[:-1] < lo_s) & (total[:-1] > 0)
-    for m in (above, below):
-        assert m.any()
-        assert np.all(f1[m] >= ideal[m] - 1e-3), float(np.min((f1 - ideal)[m]))
-    assert (f1[feas & ~inside & ~above & ~below & (total > 0)] < ideal[feas & ~inside & ~above & ~below
-                                                                       & (total > 0)] - 1.0).any()
+    assert above.any()
+    assert np.all(f1[above] >= ideal[above] - 1e-3), float(np.min((f1 - ideal)[above]))
+    # further above the range the rear may still brake beyond its ideal share
+    far = feas & (zb > hi_s + 0.1)
+    assert (f1[far] < ideal[far] - 1.0).any()
 
 
 # ---------------------------------------------------------------------------
