@@ -156,48 +156,59 @@ class OptimalTable(Strategy):
         ff, fr, rf, rr = apply_table(self.table, self.architecture, self.brakes.front_share, z, point.speed_mps,
                                      point.soc, point.mu, demand_n)
         if cap_front_n is not None and cap_rear_n is not None:
-            cap_f, cap_r = np.broadcast_arrays(np.asarray(cap_front_n, float), np.asarray(cap_rear_n, float))
+            cap_f, cap_r = (np.broadcast_to(np.asarray(c, float), rf.shape) for c in (cap_front_n, cap_rear_n))
+            per_axle = self._per_axle(ff, fr, rf, rr, cap_f, cap_r)
             if isinstance(self.capacity, RegenLimits):
-                ff, fr, rf, rr = self._fit_limits(point.speed_mps, ff, fr, rf, rr, cap_f, cap_r)
-            else:  # per-axle capacities only: regen above them goes to that axle's friction
-                rf2, rr2 = np.minimum(rf, cap_f), np.minimum(rr, cap_r)
-                ff, fr, rf, rr = ff + (rf - rf2), fr + (rr - rr2), rf2, rr2
+                joint = self._fit_limits(point.speed_mps, ff, fr, rf, rr, cap_f, cap_r)
+                m_f, m_r = (np.broadcast_to(m, rf.shape) for m in self.capacity.motor_limits_n(point.speed_mps))
+                # the simulator's battery pass: the motor limits scaled by one factor (a joint DC-power budget);
+                # any other capacities (a derated or disabled axle) are per-axle limits
+                prop = _same_factor(cap_f, m_f, cap_r, m_r)
+                ff, fr, rf, rr = (np.where(prop, j, q) for j, q in zip(joint, per_axle, strict=True))
+            else:
+                ff, fr, rf, rr = per_axle
         return BrakeSplit(ff, fr, rf, rr)
 
-    def _fit_limits(self, v, ff, fr, rf, rr, cap_f, cap_r, iterations: int = 60):
-        """The table's split inside the simulator's limits, each axle's total force unchanged where possible.
+    def _to_friction(self, ff, fr, x_f, x_r):
+        """Friction taking back regen given up on each axle [N]: parallel on the K_b line, series on its own axle."""
+        if self.architecture == "parallel":
+            line = self.brakes.front_share
+            return ff + line * (x_f + x_r), fr + (1.0 - line) * (x_f + x_r)
+        return ff + x_f, fr + x_r
 
-        The capacities the simulator passes are the motor limits scaled by one factor to the battery's
-        charge power (:meth:`RegenLimits.scale_to_battery`); the battery limits the two axles' DC power
-        jointly, not per axle, so the table's own (certified) front/rear regen ratio may exceed one axle's
-        scaled capacity while its total power fits. Regen is therefore clipped to each axle's motor limit,
-        then, where the DC power still exceeds what the scaled capacities draw (the battery's limit), a
-        total Delta is removed by bisection, front phi Delta and rear (1 - phi) Delta (phi: the friction
-        line's front share, parallel; the regen's own front share, series) and each axle's friction takes
-        back exactly what its motors gave up: the axle forces, and with them grip, ECE R13H and stability,
-        stay the table's. (Before, regen above each scaled capacity went to the friction line: on the SC19
-        near a full battery that moved up to 30 N to the rear and broke the stability rule 33 times.)
+    def _per_axle(self, ff, fr, rf, rr, cap_f, cap_r):
+        """Regen clipped to each axle's capacity, the excess to friction (:meth:`_to_friction`)."""
+        rf2, rr2 = np.minimum(rf, cap_f), np.minimum(rr, cap_r)
+        ff, fr = self._to_friction(ff, fr, rf - rf2, rr - rr2)
+        return ff, fr, rf2, rr2
+
+    def _fit_limits(self, v, ff, fr, rf, rr, cap_f, cap_r, iterations: int = 60):
+        """The table's split inside a battery-scaled capacity: the battery limits both axles jointly.
+
+        The capacities the simulator's battery pass gives are the motor limits scaled by one factor to the
+        battery's charge power (:meth:`RegenLimits.scale_to_battery`): a joint DC-power budget, not per-axle
+        limits, so the table's own (certified) front/rear regen ratio may exceed one axle's scaled share while
+        its total power fits. Regen is clipped to each axle's motor limit; where the DC power still exceeds
+        what the scaled capacities draw, a total Delta is removed by bisection on the (rising) DC power, front
+        phi Delta and rear (1 - phi) Delta (phi: the K_b line's front share, parallel; the regen's own front
+        share, series), and friction takes it back (:meth:`_to_friction`): each axle's total force, and with
+        it grip, ECE R13H and stability, stays the table's. Where one axle's regen runs out first the rest
+        comes from the other, and in parallel (friction tied to K_b) force then moves between the axles: the
+        smallest deviation the line allows. (Before, regen above each scaled capacity went to the friction
+        line: on the SC19 near a full battery that moved up to 30 N to the rear, 33 stability events.)
         """
         v = np.broadcast_to(np.asarray(v, float), rf.shape)
-        m_f, m_r = self.capacity.motor_limits_n(v)
-        m_f, m_r = np.broadcast_to(m_f, rf.shape), np.broadcast_to(m_r, rf.shape)
-        parallel = self.architecture == "parallel"
-        line = self.brakes.front_share
-
-        def to_friction(ff, fr, x_f, x_r):
-            if parallel:  # the hydraulic line takes it: friction stays on K_b
-                return ff + line * (x_f + x_r), fr + (1.0 - line) * (x_f + x_r)
-            return ff + x_f, fr + x_r  # brake-by-wire: each axle's friction takes its own motors' share
-
-        rf2, rr2 = np.minimum(rf, m_f), np.minimum(rr, m_r)
-        ff, fr = to_friction(ff, fr, rf - rf2, rr - rr2)
-        rf, rr = rf2, rr2
+        m_f, m_r = (np.broadcast_to(m, rf.shape) for m in self.capacity.motor_limits_n(v))
+        ff, fr, rf, rr = self._per_axle(ff, fr, rf, rr, m_f, m_r)
         p_max = -self.capacity.dc_power_w(np.minimum(cap_f, m_f), np.minimum(cap_r, m_r), v)
         over = -self.capacity.dc_power_w(rf, rr, v) > p_max * (1 + 1e-12) + 1e-9
         if not np.any(over):
             return ff, fr, rf, rr
         tot = rf + rr
-        phi = np.full_like(rf, line) if parallel else np.where(tot > 0, rf / np.where(tot > 0, tot, 1.0), 0.5)
+        if self.architecture == "parallel":
+            phi = np.full_like(rf, self.brakes.front_share)
+        else:
+            phi = np.where(tot > 0, rf / np.where(tot > 0, tot, 1.0), 0.5)
 
         def removed(delta):
             x_f = np.minimum(phi * delta, rf)
@@ -206,14 +217,28 @@ class OptimalTable(Strategy):
             return x_f, x_r
 
         lo, hi = np.zeros_like(rf), np.where(over, tot, 0.0)
-        for _ in range(iterations):  # the smallest Delta whose DC power fits (DC power rises with force)
+        for _ in range(iterations):  # the smallest Delta whose DC power fits
             mid = 0.5 * (lo + hi)
             x_f, x_r = removed(mid)
             fits = -self.capacity.dc_power_w(rf - x_f, rr - x_r, v) <= p_max
             hi, lo = np.where(fits, mid, hi), np.where(fits, lo, mid)
         x_f, x_r = removed(np.where(over, hi, 0.0))
-        ff, fr = to_friction(ff, fr, x_f, x_r)
+        ff, fr = self._to_friction(ff, fr, x_f, x_r)
         return ff, fr, rf - x_f, rr - x_r
+
+
+def _same_factor(cap_f, m_f, cap_r, m_r, rel: float = 1e-9):
+    """Where (cap_f, cap_r) = s (m_f, m_r) with one factor s in [0, 1] (an axle without motors matches any s)."""
+    def factor(c, m):
+        return np.where(m > 0, c / np.where(m > 0, m, 1.0), np.nan)
+
+    s_f, s_r = factor(cap_f, m_f), factor(cap_r, m_r)
+    ok_f = np.where(m_f > 0, (s_f >= -rel) & (s_f <= 1 + rel), cap_f <= rel)
+    ok_r = np.where(m_r > 0, (s_r >= -rel) & (s_r <= 1 + rel), cap_r <= rel)
+    both = (m_f > 0) & (m_r > 0)
+    same = np.where(both, np.abs(np.nan_to_num(s_f) - np.nan_to_num(s_r)) <= rel * np.maximum(1.0, np.nan_to_num(s_f)),
+                    True)
+    return ok_f & ok_r & same
 
 
 class OptimalSeries(OptimalTable):

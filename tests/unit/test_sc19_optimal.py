@@ -208,3 +208,21 @@ def test_battery_cut_keeps_every_axle_force_and_fits_the_charge_limit(coarse, ta
     np.testing.assert_allclose(f2(cut), f2(free), atol=1e-6)
     fric = np.asarray(cut.friction_front_n) + np.asarray(cut.friction_rear_n)
     np.testing.assert_allclose(np.asarray(cut.friction_front_n), 0.7 * fric, atol=1e-6)
+
+
+def test_per_axle_capacities_are_honoured(coarse, table):
+    # capacities that are not the motor limits scaled by one factor (a derated or disabled axle) are per-axle
+    # limits: a disabled rear gives no rear regen, the excess goes to the 70:30 line (parallel)
+    strat = make_strategy("optimal", coarse, table=table)
+    v = np.array([8.0, 10.0, 12.0, 15.0])
+    demand = np.array([1500.0, 1650.0, 1700.0, 1400.0])
+    m_f, m_r = strat.capacity.motor_limits_n(v)
+    free = strat.split_force(demand, v, 0.5, 2.0, capacity=(m_f, m_r))
+    assert np.all(np.asarray(free.regen_rear_n) > 50.0)
+    cut = strat.split_force(demand, v, 0.5, 2.0, capacity=(m_f, np.zeros(4)))
+    assert np.all(np.asarray(cut.regen_rear_n) == 0.0)
+    np.testing.assert_allclose(cut.regen_front_n, free.regen_front_n, atol=1e-9)
+    fric = np.asarray(cut.friction_front_n) + np.asarray(cut.friction_rear_n)
+    np.testing.assert_allclose(np.asarray(cut.friction_front_n), 0.7 * fric, atol=1e-6)
+    total = fric + np.asarray(cut.regen_front_n)
+    np.testing.assert_allclose(total, demand, rtol=1e-9)
