@@ -417,15 +417,22 @@ class TableCertificate:
                     and not self.feasibility_mismatch.any())
 
 
-def certify_table(problem, table, spec=None, tightening=None) -> TableCertificate:
-    """Certify a finished table again from its values alone (catches a corrupted or stale table).
+def table_spec_and_points(table, spec=None):
+    """A finished table's design spec (from ``meta['design']`` unless given) and its grid points in C order.
 
-    The cells' operating points are reduced again, bounded by
-    :func:`certify_points` (independent of the NLP) and compared with the stored
-    power of the forces in the table. ``spec`` defaults to the table's
-    ``meta['design']``; ``tightening`` to the back-off margins recorded in its meta.
+    Parameters
+    ----------
+    table : LookupTable
+        A designed table.
+    spec : DesignSpec, optional
+        Overrides the spec recorded in the table's meta.
+
+    Returns
+    -------
+    (DesignSpec, (decel_g, speed_mps, soc, mu))
+        The robust table's points take the spec's design grip ``robust_min_mu``.
     """
-    from blendopt.design.reduce import DesignSpec, reduce_points, tightening_from_meta
+    from blendopt.design.reduce import DesignSpec
     from blendopt.units import KMH_PER_MPS
 
     meta = table.meta
@@ -439,6 +446,21 @@ def certify_table(problem, table, spec=None, tightening=None) -> TableCertificat
     grids = np.meshgrid(*(a.values for a in table.axes), indexing="ij")
     z, v, s = grids[0].ravel(), grids[1].ravel() / KMH_PER_MPS, grids[2].ravel()
     mu = grids[3].ravel() if len(grids) > 3 else np.full(z.size, spec.robust_min_mu)
+    return spec, (z, v, s, mu)
+
+
+def certify_table(problem, table, spec=None, tightening=None) -> TableCertificate:
+    """Certify a finished table again from its values alone (catches a corrupted or stale table).
+
+    The cells' operating points are reduced again, bounded by
+    :func:`certify_points` (independent of the NLP) and compared with the stored
+    power of the forces in the table. ``spec`` defaults to the table's
+    ``meta['design']``; ``tightening`` to the back-off margins recorded in its meta.
+    """
+    from blendopt.design.reduce import reduce_points, tightening_from_meta
+
+    meta = table.meta
+    spec, (z, v, s, mu) = table_spec_and_points(table, spec)
     n = z.size
     units = len(unit_infos(problem))
     if tightening is None:

@@ -173,20 +173,16 @@ def cross_check(problem, table, sample: int = 300, seed: int = 0, shares: int = 
     exceeds the certificate's bound at (a certificate failure; both must be 0),
     and the largest margins [W].
     """
-    from blendopt.design.certify import certify_points, gap_tolerance_w, table_stored_power_w
-    from blendopt.design.reduce import DesignSpec, reduce_points, tightening_from_meta
-    from blendopt.units import KMH_PER_MPS
+    from blendopt.design.certify import (
+        certify_points,
+        gap_tolerance_w,
+        table_spec_and_points,
+        table_stored_power_w,
+    )
+    from blendopt.design.reduce import reduce_points, tightening_from_meta
 
     meta = table.meta
-    d = meta.get("design", {})
-    cap = d.get("fade_cap_n")
-    spec = DesignSpec(architecture=meta["architecture"], stability_margin=d.get("stability_margin", "every"),
-                      fade_cap_n=np.inf if cap is None else float(cap), kind=meta.get("kind", "grid"),
-                      robust_min_mu=float(d.get("robust_min_mu", 0.3)), gap_tol_w=float(d.get("gap_tol_w", 1.0)),
-                      gap_tol_rel=float(d.get("gap_tol_rel", 1e-3)))
-    grids = np.meshgrid(*(a.values for a in table.axes), indexing="ij")
-    z, v, s = grids[0].ravel(), grids[1].ravel() / KMH_PER_MPS, grids[2].ravel()
-    mu = grids[3].ravel() if len(grids) > 3 else np.full(z.size, spec.robust_min_mu)
+    spec, (z, v, s, mu) = table_spec_and_points(table)
     feas = np.nonzero(np.asarray(table.feasible, bool).ravel())[0]
     rng = np.random.default_rng(seed)
     idx = np.sort(rng.choice(feas, size=min(sample, feas.size), replace=False))
