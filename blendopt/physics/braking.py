@@ -359,3 +359,34 @@ def efficient_grip_range(model: VehicleModel, front_share, threshold=0.9, speed_
     if not ok.any():
         return None
     return float(mu[ok][0]), float(mu[ok][-1])
+
+
+# ---------------------------------------------------------------------------
+# Braking in corners (thesis section 1.6.3)
+# ---------------------------------------------------------------------------
+
+
+def axle_lateral_forces_n(model: VehicleModel, lateral_mps2):
+    """(front, rear) lateral tyre force [N] carrying ``m a_y`` in steady cornering (yaw balance).
+
+    F_y1 = m |a_y| b/l, F_y2 = m |a_y| a/l.
+    """
+    f = model.mass_kg * np.abs(np.asarray(lateral_mps2, dtype=float))
+    return f * model.b_m / model.l_m, f * model.a_m / model.l_m
+
+
+def ellipse_room_n(model: VehicleModel, mu, lateral_mps2, decel_mps2, speed_mps, grade_rad=0.0):
+    """(front, rear) longitudinal force [N] the friction ellipse leaves each axle in a corner (section 1.6.3).
+
+    An axle with normal load F_z (load transfer at ``decel_mps2`` [m/s^2], aero at
+    ``speed_mps``) carrying the lateral force of :func:`axle_lateral_forces_n` may
+    brake with at most sqrt((mu F_z)^2 - F_y^2) (0 where the lateral force alone
+    saturates it).
+    """
+    fz1, fz2 = model.axle_loads_n(decel_mps2, speed_mps, grade_rad)
+    fy1, fy2 = axle_lateral_forces_n(model, lateral_mps2)
+    out = []
+    for fy, fz in ((fy1, fz1), (fy2, fz2)):
+        cap = np.asarray(mu, dtype=float) * np.maximum(fz, 0.0)
+        out.append(np.sqrt(np.maximum(cap * cap - fy * fy, 0.0)))
+    return out[0], out[1]

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from blendopt.errors import BlendoptError
+from blendopt.physics.braking import axle_lateral_forces_n, ellipse_room_n
 from blendopt.physics.vehicle import VehicleModel
 
 
@@ -31,12 +32,6 @@ def interval_lateral_mps2(cycle) -> np.ndarray:
     if ay is None:
         raise BlendoptError(f"cycle {cycle.name}: no lateral acceleration (a lap-simulation cycle records it)")
     return 0.5 * (ay[:-1] + ay[1:])
-
-
-def axle_lateral_forces_n(model: VehicleModel, lateral_mps2):
-    """(front, rear) lateral tyre force [N] carrying ``m a_y`` in steady cornering (yaw balance)."""
-    f = model.mass_kg * np.abs(np.asarray(lateral_mps2, dtype=float))
-    return f * model.b_m / model.l_m, f * model.a_m / model.l_m
 
 
 def ellipse_excess_n(problem, trace, lateral_mps2, mu: float | None = None) -> dict[str, np.ndarray]:
@@ -66,13 +61,12 @@ def ellipse_excess_n(problem, trace, lateral_mps2, mu: float | None = None) -> d
     fx2 = trace.friction_rear_n + trace.regen_rear_n
     if ay.shape != fx1.shape:
         raise BlendoptError(f"lateral acceleration: expected one value per interval ({fx1.size}), got {ay.size}")
-    fz1, fz2 = model.axle_loads_n(-trace.accel_mps2, trace.v_mid_mps, trace.grade_rad if trace.grade_rad is not None
-                                  else 0.0)
+    grade = trace.grade_rad if trace.grade_rad is not None else 0.0
+    fz1, fz2 = model.axle_loads_n(-trace.accel_mps2, trace.v_mid_mps, grade)
     fy1, fy2 = axle_lateral_forces_n(model, ay)
+    rooms = ellipse_room_n(model, mu, ay, -trace.accel_mps2, trace.v_mid_mps, grade)
     out = {"braking": (fx1 + fx2) > 1.0}
-    for name, fx, fy, fz in (("front", fx1, fy1, fz1), ("rear", fx2, fy2, fz2)):
-        cap = mu * np.maximum(fz, 0.0)
-        room = np.sqrt(np.maximum(cap * cap - fy * fy, 0.0))
+    for name, fx, fy, fz, room in (("front", fx1, fy1, fz1, rooms[0]), ("rear", fx2, fy2, fz2, rooms[1])):
         out[name] = np.where(out["braking"], fx - room, -np.inf)
         with np.errstate(divide="ignore", invalid="ignore"):
             out[f"{name}_use"] = np.where(fz > 0, np.hypot(fx, fy) / fz, np.inf)

@@ -31,6 +31,7 @@ import numpy as np
 
 from blendopt.errors import BlendoptError
 from blendopt.lut import LookupTable
+from blendopt.physics.braking import ellipse_room_n
 from blendopt.physics.limits import RegenLimits
 from blendopt.strategies.base import BrakeSplit, OperatingPoint, Strategy, enforce_grip
 from blendopt.units import KMH_PER_MPS
@@ -256,24 +257,6 @@ class OptimalParallel(OptimalTable):
     architecture = "parallel"
     description = "certified optimal table, parallel (friction on the K_b line)"
 
-
-
-def ellipse_room_n(model, mu, lateral_mps2, decel_mps2, speed_mps, grade_rad=0.0):
-    """(front, rear) longitudinal force [N] the friction ellipse leaves each axle in a corner (section 1.6.3).
-
-    In steady cornering the axles carry the lateral force m a_y in inverse
-    proportion to their distance from the CG (F_y1 = m a_y b/l, F_y2 = m a_y a/l);
-    an axle with normal load F_z may then brake with at most
-    sqrt((mu F_z)^2 - F_y^2) (0 where the lateral force alone saturates it).
-    """
-    ay = np.abs(np.asarray(lateral_mps2, dtype=float))
-    fz1, fz2 = model.axle_loads_n(decel_mps2, speed_mps, grade_rad)
-    m = model.mass_kg
-    out = []
-    for fy, fz in ((m * ay * model.b_m / model.l_m, fz1), (m * ay * model.a_m / model.l_m, fz2)):
-        cap = np.asarray(mu, dtype=float) * np.maximum(fz, 0.0)
-        out.append(np.sqrt(np.maximum(cap * cap - fy * fy, 0.0)))
-    return out[0], out[1]
 
 
 CORNER_PASSES = 8  # alternating front/rear regen cuts; each pass sheds what the other axle's last cut added
