@@ -25,6 +25,13 @@ TIME_UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0}
 MAX_SAMPLES = 20_000_000  # ~ 230 days at 1 Hz; a guard against a step that would exhaust memory
 
 
+def _frozen(x) -> np.ndarray:
+    """A read-only float copy of ``x`` that owns its data."""
+    out = np.array(x, dtype=float)
+    out.flags.writeable = False
+    return out
+
+
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class Cycle:
     """A speed trace.
@@ -53,19 +60,21 @@ class Cycle:
     source: str = ""
     meta: dict = field(default_factory=dict)
     lateral_accel_mps2: np.ndarray | None = None  # Formula Student (issue 12): recorded by the lap simulation
+    _flat: np.ndarray | None = field(default=None, init=False, repr=False)  # grade() of a flat cycle, made once
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "time_s", np.asarray(self.time_s, dtype=float))
-        object.__setattr__(self, "speed_mps", np.asarray(self.speed_mps, dtype=float))
+        # the cycle's own read-only copies: a Cycle does not change (the simulator keys its preparation on them)
+        object.__setattr__(self, "time_s", _frozen(self.time_s))
+        object.__setattr__(self, "speed_mps", _frozen(self.speed_mps))
         if self.grade_rad is not None:
-            object.__setattr__(self, "grade_rad", np.asarray(self.grade_rad, dtype=float))
+            object.__setattr__(self, "grade_rad", _frozen(self.grade_rad))
         validate(self.time_s, self.speed_mps, self.name)
         if self.grade_rad is not None:
             g = self.grade_rad
             if g.shape != self.time_s.shape or not np.all(np.isfinite(g)) or np.any(np.abs(g) > math.atan(0.6)):
                 raise ProblemError(self.name, "grade", "expected one finite grade per sample within +-60 %")
         if self.lateral_accel_mps2 is not None:
-            ay = np.asarray(self.lateral_accel_mps2, dtype=float)
+            ay = _frozen(self.lateral_accel_mps2)
             object.__setattr__(self, "lateral_accel_mps2", ay)
             if ay.shape != self.time_s.shape or not np.all(np.isfinite(ay)) or np.any(np.abs(ay) > 100.0):
                 raise ProblemError(self.name, "lateral acceleration",
@@ -82,8 +91,12 @@ class Cycle:
         return float(np.trapezoid(self.speed_mps, self.time_s))
 
     def grade(self) -> np.ndarray:
-        """Grade at the samples [rad] (zeros for a flat cycle)."""
-        return self.grade_rad if self.grade_rad is not None else np.zeros_like(self.time_s)
+        """Grade at the samples [rad] (zeros for a flat cycle); read-only."""
+        if self.grade_rad is not None:
+            return self.grade_rad
+        if self._flat is None:
+            object.__setattr__(self, "_flat", _frozen(np.zeros_like(self.time_s)))
+        return self._flat
 
     def resampled(self, step_s: float) -> Cycle:
         """Linear resampling to a uniform step [s]."""

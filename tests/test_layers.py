@@ -15,18 +15,19 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "blendopt"
 
-BASE = {"_version", "errors", "units", "io", "thesis"}
+BASE = {"_version", "errors", "units", "io", "thesis", "jit"}
 ALLOWED: dict[str, set[str]] = {
     "_version": set(),
     "errors": set(),
     "units": set(),
     "thesis": set(),
+    "jit": set(),
     "io": {"errors"},
     "params": {"errors", "units"},
     "cycles": {"errors", "units", "io"},
     "problem": BASE | {"params", "cycles"},
     "lut": BASE | {"params"},
-    "physics": {"errors", "units", "params", "physics"},
+    "physics": {"errors", "units", "params", "physics", "jit"},
     "strategies": BASE | {"params", "physics", "lut", "strategies"},
     "design": BASE | {"params", "physics", "lut", "strategies", "cycles", "design"},
     "sim": BASE | {"params", "physics", "lut", "strategies", "cycles", "sim"},

@@ -1,23 +1,31 @@
-"""The simulator's two sequential loops, compiled with numba, with pure-Python references.
+"""The simulator's loops, compiled with numba, with pure-Python references.
 
 - :func:`battery_recursion`: the battery as a causal recursion over the
   intervals (the SoC before an interval sets its charge and discharge limits).
 - :func:`driver_loop`: forward mode's PI driver and point mass.
 - :func:`lap_pass`: a forward or backward pass of the lap simulation (issue 12).
+- :func:`unit_power`: a drive unit's DC power through its efficiency map.
+- :func:`braking_trace`: a backward run's braking points onto its trace, with the
+  grip, R13H and stability flags.
+- :func:`trace_sums`: the sums a trace's KPIs need, in one pass.
+- :mod:`blendopt.sim.motion_kernels`: a speed trace's strategy-independent preparation.
 
-Both are plain loops over floats. The compiled versions (``numba.njit``) and
-the Python references run the same source (the references are the undecorated
-functions); tests check they agree to round-off. ``BLENDOPT_NO_JIT=1`` in the
-environment, or numba missing, selects the references. Speed-ups measured in
-``benchmarks/bench_simulate.py`` (``kernel_speedup_*``).
+All are plain loops over floats. The compiled versions and the Python
+references run the same source (the references are the undecorated functions,
+compiled by :func:`blendopt.jit.compile_kernel`); tests check they agree to
+round-off, and the numpy functions they stand in for are kept as the paths
+without numba. ``BLENDOPT_NO_JIT=1`` in the environment, or numba missing,
+selects those. Speed-ups measured in ``benchmarks/bench_simulate.py``.
 """
 
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
+
+from blendopt import jit
+from blendopt.sim import motion_kernels
 
 # --------------------------------------------------------------------------------------------------
 # pack formulas on floats (the same as blendopt.physics.battery; tests check they agree)
@@ -101,22 +109,43 @@ def battery_recursion(start, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid
     soc[start] = s
     r = pars[0]
     q = pars[10]
+    m = soc_grid.shape[0]
+    lo = 0  # OCV bracket soc_grid[lo] <= s < soc_grid[lo + 1], walked from the last interval's (SoC moves little)
+    slope = np.empty(m - 1)  # np.interp's form: E = E_lo + slope (s - s_lo)
+    for j in range(m - 1):
+        slope[j] = (ocv_grid[j + 1] - ocv_grid[j]) / (soc_grid[j + 1] - soc_grid[j])
+    half_inv_r = 0.5 / r
     for k in range(start, n):
-        e = _ocv(s, soc_grid, ocv_grid)
+        if s <= soc_grid[0]:
+            e = ocv_grid[0]
+        elif s >= soc_grid[m - 1]:
+            e = ocv_grid[m - 1]
+        else:  # the bracket _ocv's bisection finds, then its formula
+            while lo > 0 and soc_grid[lo] > s:
+                lo -= 1
+            while lo < m - 2 and soc_grid[lo + 1] <= s:
+                lo += 1
+            e = ocv_grid[lo] + slope[lo] * (s - soc_grid[lo])
         if has_cap[k] and p_cap[k] > _charge_limit(s, e, pars):
             return k
         power = p_base[k] + p_regen[k]
-        p_dis = _discharge_limit(s, e, pars)
-        if power > p_dis * (1.0 + 1e-12) + 1e-9:
-            power = max(p_dis, min(power, 0.0))
-            limited[k] = True
-        else:
-            limited[k] = False
+        limited[k] = False
+        if power > 1e-9:  # the discharge limit (>= 0) can only bind on a positive power
+            p_dis = _discharge_limit(s, e, pars)
+            if power > p_dis * (1.0 + 1e-12) + 1e-9:
+                power = max(p_dis, min(power, 0.0))
+                limited[k] = True
         p_batt[k] = power
-        i = _current(e, r, power)
+        # the R-int root (_current), with the constant divisions as products
+        e2 = e * e
+        if power > e2 * half_inv_r * 0.5:
+            power_c = e2 * half_inv_r * 0.5
+        else:
+            power_c = power
+        i = (e - math.sqrt(max(e2 - 4.0 * r * power_c, 0.0))) * half_inv_r
         current[k] = i
         voltage[k] = e - r * i
-        s = s - i * dt[k] / q
+        s = s - i * (dt[k] / q)
         soc[k + 1] = s
     return -1
 
@@ -327,6 +356,18 @@ def unit_parameters(unit, wheel_radius_m: float) -> np.ndarray:
     return np.array([wheel_radius_m, unit.count, unit.gear_ratio, unit.transmission_efficiency], dtype=float)
 
 
+def braking_trace_parameters(model, regulation, stability_range_g) -> np.ndarray:
+    """Parameter vector of a car in its load state, its R13H and a strategy's stability range for
+    :func:`braking_trace`."""
+    env, aero, reg = model.environment, model.vehicle.aero, regulation
+    lo, hi = (-math.inf, math.inf) if stability_range_g is None else stability_range_g
+    return np.array([model.weight_n, model.mass_kg, model.g, model.a_m, model.b_m, model.h_m, model.l_m,
+                     0.5 * env.air_density_kgpm3, aero.drag_coefficient, aero.frontal_area_m2, aero.drag_height_m,
+                     aero.downforce_area_m2, aero.downforce_front_share, *reg.stability_decel_range_g,
+                     *reg.min_rate_k_range, reg.min_rate_k_offset, reg.min_rate_intercept, reg.min_rate_slope,
+                     lo, hi], dtype=float)
+
+
 # --------------------------------------------------------------------------------------------------
 # KPI sums of a trace (blendopt.sim.simulate.kpis; its numpy path is the reference)
 
@@ -347,12 +388,13 @@ def trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unme
     and stability flags; [3] the first empty-battery interval (-1: none).
     """
     n = dt.shape[0]
-    for i in range(N_SUMS):
-        out[i] = 0.0
-    counts[0] = 0
-    counts[1] = 0
-    counts[2] = 0
-    counts[3] = -1
+    # local accumulators (a store to ``out`` in every interval would chain the loop through memory)
+    brake_work = kinetic = pedal_sum = n_braking = 0.0
+    trac = e_ff = e_fr = e_rf = e_rr = unmet_tr_e = unmet_b_e = 0.0
+    e_in = e_out = dist = dist_empty = 0.0
+    t_grip = t_ece = t_stab = t_unmet_tr = t_unmet_b = 0.0
+    c_grip = c_ece = c_stab = 0
+    first_empty = -1
     prev_g, prev_e, prev_s = False, False, False
     pmax = -math.inf
     for k in range(n):
@@ -360,88 +402,164 @@ def trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unme
         vdt = vm[k] * d
         f = wheel_force[k]
         if f < 0.0:
-            out[0] += -f * vdt
-            out[11] += 0.5 * mass * (v[k] * v[k] - v[k + 1] * v[k + 1])
-            out[18] += pedal[k]
-            out[19] += 1.0
-        out[1] += traction[k] * vdt
-        out[2] += ff[k] * vdt
-        out[3] += fr[k] * vdt
-        out[4] += rf[k] * vdt
-        out[5] += rr[k] * vdt
-        out[6] += (traction[k] - delivered[k]) * vdt
-        out[7] += unmet_b[k] * vdt
+            brake_work += -f * vdt
+            kinetic += 0.5 * mass * (v[k] * v[k] - v[k + 1] * v[k + 1])
+            pedal_sum += pedal[k]
+            n_braking += 1.0
+        trac += traction[k] * vdt
+        e_ff += ff[k] * vdt
+        e_fr += fr[k] * vdt
+        e_rf += rf[k] * vdt
+        e_rr += rr[k] * vdt
+        unmet_tr_e += (traction[k] - delivered[k]) * vdt
+        unmet_b_e += unmet_b[k] * vdt
         p = p_batt[k]
         if p < 0.0:
-            out[8] += -p * d
+            e_in += -p * d
         else:
-            out[9] += p * d
-        if counts[3] < 0:
+            e_out += p * d
+        if first_empty < 0:
             if empty[k]:
-                counts[3] = k
-                out[20] = out[10]
-        out[10] += vdt
+                first_empty = k
+                dist_empty = dist
+        dist += vdt
         g, e, s = grip[k], ece[k], stab[k]
         if g:
-            out[12] += d
+            t_grip += d
             if not prev_g:
-                counts[0] += 1
+                c_grip += 1
         if e:
-            out[13] += d
+            t_ece += d
             if not prev_e:
-                counts[1] += 1
+                c_ece += 1
         if s:
-            out[14] += d
+            t_stab += d
             if not prev_s:
-                counts[2] += 1
+                c_stab += 1
         prev_g, prev_e, prev_s = g, e, s
         if unmet_tr[k]:
-            out[15] += d
+            t_unmet_tr += d
         if unmet_b[k] > 1e-9:
-            out[16] += d
+            t_unmet_b += d
         if pedal[k] > pmax:
             pmax = pedal[k]
+    out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7] = (brake_work, trac, e_ff, e_fr, e_rf, e_rr,
+                                                                      unmet_tr_e, unmet_b_e)
+    out[8], out[9], out[10], out[11] = e_in, e_out, dist, kinetic
+    out[12], out[13], out[14], out[15], out[16] = t_grip, t_ece, t_stab, t_unmet_tr, t_unmet_b
     out[17] = pmax if n > 0 else 0.0
+    out[18], out[19], out[20] = pedal_sum, n_braking, dist_empty
+    counts[0], counts[1], counts[2], counts[3] = c_grip, c_ece, c_stab, first_empty
+
+
+# --------------------------------------------------------------------------------------------------
+# a backward run's braking points onto its trace, with their flags (blendopt.sim.simulate.evaluate_motion)
+
+
+def braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, sin_b, pars, ff, fr, rf, rr, unmet,
+                  flags):
+    """Scatter the braking points' forces onto the trace and flag grip, ECE R13H and stability (in place).
+
+    The same formulas, in the same order, as the numpy reference in
+    :func:`blendopt.sim.simulate._braking_flags_numpy`: R13H in the regulation's frame
+    (:func:`blendopt.physics.braking.ece_utilisation`, Annex 5 loads at the brakes' rate
+    z = (T1 + T2)/(m g)), its stability and minimum-rate rules with a 1e-6 tolerance
+    (:func:`~blendopt.physics.braking.ece_violations`), and the stability flag from the
+    adhesion utilisation with the loads at the deceleration the forces produce
+    (:meth:`blendopt.physics.vehicle.VehicleModel.axle_loads_n`), in the strategy's own
+    range of braking rates. A flag is raised only where the brakes act (T1 + T2 > 1 N).
+
+    Parameters
+    ----------
+    idx : ndarray of int
+        Interval index of each braking point.
+    ffb, frb, rfb, rrb, unmet_b : ndarray
+        Friction front, rear, regen front, rear and unmet braking force [N] at the braking points.
+    grip_b : ndarray of bool
+        Whether the ABS/EBD layer limited the point.
+    road_b, vb, cos_b, sin_b : ndarray
+        Road load [N], speed [m/s] and the grade's cosine and sine at the braking points.
+    pars : ndarray
+        weight [N], mass [kg], g [m/s^2], a, b, h, l [m], 1/2 rho [kg/m^3], C_x [-], S [m^2], drag height [m],
+        C_z S [m^2], downforce front share [-], R13H stability range lo, hi [g], k_lo, k_hi [-], k0 [-],
+        c0 [g], c1 [-], the strategy's stability range lo, hi [g] (-inf, inf: every rate).
+    ff, fr, rf, rr, unmet : ndarray
+        Trace arrays over all intervals, zero outside braking; written at ``idx``.
+    flags : ndarray of bool, shape (3, n)
+        Grip, ECE and stability flags over all intervals, False outside braking; written at ``idx``.
+    """
+    w, m, g, a, b, h, l = pars[0], pars[1], pars[2], pars[3], pars[4], pars[5], pars[6]
+    half_rho, cx, area, hd, czs, share = pars[7], pars[8], pars[9], pars[10], pars[11], pars[12]
+    s_lo, s_hi, klo, khi, k0, c0, c1 = pars[13], pars[14], pars[15], pars[16], pars[17], pars[18], pars[19]
+    r_lo, r_hi = pars[20], pars[21]
+    z_hi = c0 + c1 * (khi - k0)
+    for j in range(idx.shape[0]):
+        k = idx[j]
+        f1f, f2f, f1r, f2r = ffb[j], frb[j], rfb[j], rrb[j]
+        ff[k], fr[k], rf[k], rr[k] = f1f, f2f, f1r, f2r
+        unmet[k] = unmet_b[j]
+        front = f1f + f1r
+        rear = f2f + f2r
+        total = front + rear
+        if not total > 1.0:
+            flags[0, k], flags[1, k], flags[2, k] = False, False, False
+            continue
+        # R13H in the regulation's frame
+        z = (front + rear) / w
+        n1 = w * (b + z * h) / l
+        n2 = w * (a - z * h) / l
+        k1 = front / n1 if n1 > 0 else math.inf
+        if n2 > 0:
+            k2 = rear / n2
+        else:
+            k2 = math.inf if rear > 0 else 0.0
+        stab_ece = (z >= s_lo) and (z <= s_hi) and (k2 - k1 > 1e-6)
+        rate_ece = False
+        if z <= z_hi:
+            allowed = k0 + (z - c0) / c1
+            if allowed < klo:
+                allowed = klo
+            kmax = k1 if k1 >= k2 else k2
+            rate_ece = kmax - allowed > 1e-6
+        # adhesion utilisation with the loads at the deceleration the forces produce
+        d = (total + road_b[j]) / m
+        v = vb[j]
+        q = half_rho * v * v
+        down = q * czs
+        moment = q * cx * area * hd
+        ca, sa = cos_b[j], sin_b[j]
+        fz1 = (m * g * (b * ca - h * sa) + m * d * h - moment) / l + down * share
+        fz2 = (m * g * (a * ca + h * sa) - m * d * h + moment) / l + down * (1.0 - share)
+        stability = (rear / fz2 > front / fz1 + 1e-6) and (z >= r_lo) and (z <= r_hi)
+        flags[0, k] = grip_b[j]
+        flags[1, k] = stab_ece or rate_ece
+        flags[2, k] = stability
 
 
 REFERENCE = {"battery_recursion": battery_recursion, "driver_loop": driver_loop, "lap_pass": lap_pass,
-             "unit_power": unit_power, "trace_sums": trace_sums}
-_COMPILED: dict = {}
+             "unit_power": unit_power, "trace_sums": trace_sums,
+             "braking_trace": braking_trace, **motion_kernels.KERNELS}
 
 
 def jit_enabled() -> bool:
-    """Whether the compiled kernels are used (numba importable and BLENDOPT_NO_JIT unset)."""
-    if os.environ.get("BLENDOPT_NO_JIT"):
-        return False
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether the compiled kernels are used (:func:`blendopt.jit.enabled`: numba importable, BLENDOPT_NO_JIT unset)."""
+    return jit.enabled()
 
 
 def kernel(name: str):
     """The kernel ``name``: compiled when :func:`jit_enabled`, else the Python reference."""
-    if not jit_enabled():
+    if not jit.enabled():
         return REFERENCE[name]
-    if name not in _COMPILED:
-        import numba
+    return compiled(name)
 
-        opts = {"cache": True, "nogil": True}
-        ocv = numba.njit(**opts)(_ocv)
-        charge = numba.njit(**opts)(_charge_limit)
-        discharge = numba.njit(**opts)(_discharge_limit)
-        current = numba.njit(**opts)(_current)
-        lap_accel = numba.njit(**opts)(_lap_accel)
-        axis_index = numba.njit(**opts)(_axis_index)
-        glb = {"_ocv": ocv, "_charge_limit": charge, "_discharge_limit": discharge, "_current": current,
-               "_lap_accel": lap_accel, "_axis_index": axis_index, "math": math}
-        func = REFERENCE[name]
-        # rebind the helpers the loop calls to their compiled versions
-        clone = type(func)(func.__code__, {**func.__globals__, **glb}, func.__name__, func.__defaults__,
-                           func.__closure__)
-        _COMPILED[name] = numba.njit(**opts)(clone)
-    return _COMPILED[name]
+
+HELPERS = {"_ocv": _ocv, "_charge_limit": _charge_limit, "_discharge_limit": _discharge_limit, "_current": _current,
+           "_lap_accel": _lap_accel, "_axis_index": _axis_index, **motion_kernels.HELPERS}
+
+
+def compiled(name: str):
+    """The compiled kernel ``name`` (for callers that checked :func:`jit_enabled`)."""
+    return jit.compile_kernel(REFERENCE[name], HELPERS)
 
 
 def pack_parameters(battery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -454,5 +572,5 @@ def pack_parameters(battery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return b.ocv.soc.astype(float), (b.ocv.ocv_v * b.cells_series).astype(float), pars
 
 
-__all__ = ["battery_recursion", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters", "trace_sums",
+__all__ = ["battery_recursion", "braking_trace", "braking_trace_parameters", "compiled", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters", "trace_sums",
            "unit_parameters", "unit_power"]

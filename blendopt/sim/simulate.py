@@ -25,11 +25,11 @@ from blendopt.physics import battery as bat
 from blendopt.physics import braking
 from blendopt.physics import powertrain as ptm
 from blendopt.physics.limits import RegenLimits
-from blendopt.sim import kernels
+from blendopt.sim import kernels, motion_kernels
 from blendopt.sim.analysis import wheel_force
 from blendopt.sim.results import AxleEnergy, Counts, Kpis, SimResult, Trace
 from blendopt.strategies import Strategy, make_strategy
-from blendopt.strategies.base import braking_loads
+from blendopt.strategies.base import BrakingLoads, braking_loads
 from blendopt.units import J_PER_KWH, KMH_PER_MPS
 
 
@@ -79,7 +79,7 @@ def _axle_power_w(pt, axle, force_n, v):
             held = _UNIT_PARS[key] = (unit, kernels.unit_parameters(unit, pt.wheel_radius_m))
         emap = unit.motor.efficiency
         out = np.empty(np.shape(force_n))
-        kernels.kernel("unit_power")(np.ascontiguousarray(force_n, dtype=float), np.ascontiguousarray(v, dtype=float),
+        kernels.compiled("unit_power")(np.ascontiguousarray(force_n, dtype=float), np.ascontiguousarray(v, dtype=float),
                                      held[1], emap.speed_rpm, emap.torque_nm, emap.eta, out)
         return out
     return ptm.axle_electrical_power_w(pt, axle, force_n, v)
@@ -89,10 +89,14 @@ _UNIT_PARS: dict = {}  # id(drive unit), wheel radius -> (the unit, its unit_pow
 
 
 def _regen_dc_w(pt, front_n, rear_n, v):
-    """DC power [W] of regen tyre forces (negative: into the battery)."""
-    if pt is None:
-        return np.zeros(np.shape(front_n))
-    return _axle_power_w(pt, "front", -np.asarray(front_n), v) + _axle_power_w(pt, "rear", -np.asarray(rear_n), v)
+    """DC power [W] of regen tyre forces (negative: into the battery); an axle without motors adds nothing."""
+    out = None
+    if pt is not None:
+        for axle, force in (("front", front_n), ("rear", rear_n)):
+            if pt.axle_units(axle):
+                p = _axle_power_w(pt, axle, -np.asarray(force, dtype=float), v)
+                out = p if out is None else out + p
+    return np.zeros(np.shape(front_n)) if out is None else out
 
 
 class _Motion:
@@ -106,14 +110,30 @@ class _Motion:
 
     def __init__(self, problem, model, t, v, grade, mu):
         g_samples = np.broadcast_to(np.asarray(grade, dtype=float), t.shape)
-        wp = wheel_force(model, t, v, g_samples)
         self.t, self.v = t, v
+        self.n = t.size - 1
+        pt = problem.powertrain
+        units = None if pt is None else (pt.axle_units("front"), pt.axle_units("rear"))
+        if units is not None and all(len(u) <= 1 for u in units) and kernels.jit_enabled():
+            self._prepare_compiled(pt, units, model, np.ascontiguousarray(g_samples), float(mu))
+        else:
+            self._prepare_numpy(problem, model, g_samples, mu)
+        for value in (*vars(self).values(), *(getattr(self.loads, f.name) for f in dataclasses.fields(self.loads))):
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+        self._capacity: dict = {}
+        self._pack = None
+        self._flag_pars: dict = {}
+
+    def _prepare_numpy(self, problem, model, g_samples, mu):
+        """The preparation in numpy (the reference; without numba, and for axles with several units)."""
+        wp = wheel_force(model, self.t, self.v, g_samples)
         self.dt, self.vm, self.a, self.force = wp.dt_s, wp.speed_mps, wp.accel_mps2, wp.force_n
         self.gm = 0.5 * (g_samples[1:] + g_samples[:-1])
         self.braking_mask = self.force < 0
         self.demand = np.where(self.braking_mask, -self.force, 0.0)
         self.traction = np.where(self.braking_mask, 0.0, self.force)
-        self.n = n = self.dt.size
+        n = self.n
         pt = problem.powertrain
         if pt is not None:
             tr_f, tr_r, self.tr_lim = _traction_split(problem, self.traction, self.vm)
@@ -129,17 +149,43 @@ class _Motion:
         self.db, self.vb, self.gb = self.demand[self.idx], self.vm[self.idx], self.gm[self.idx]
         self.decel_g = np.where(self.braking_mask, -self.a / model.g, 0.0)
         self.loads = braking_loads(model, self.db, mu, self.vb, self.gb)
-        for value in (*vars(self).values(), *(getattr(self.loads, f.name) for f in dataclasses.fields(self.loads))):
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
-        self._capacity: dict = {}
-        self._pack = None
+        self.cos_gb, self.sin_gb = np.cos(self.gb), np.sin(self.gb)
+
+    def _prepare_compiled(self, pt, units, model, g, mu):
+        """The preparation through :mod:`blendopt.sim.motion_kernels` (the same formulas on floats)."""
+        n = self.n
+        pv = motion_kernels.vehicle_parameters(model)
+        u_f, u_r = (motion_kernels.traction_parameters(u[0] if u else None, pt.wheel_radius_m) for u in units)
+        (self.dt, self.vm, self.a, self.gm, self.force, self.demand, self.traction, tr_f, tr_r, self.tr_lim,
+         self.delivered, self.decel_g, road) = (np.empty(n) for _ in range(13))
+        self.unmet_motor, self.braking_mask = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+        kernels.compiled("motion_intervals")(self.t, self.v, g, pv, u_f, u_r, self.dt, self.vm, self.a, self.gm,
+                                             self.force, self.demand, self.traction, tr_f, tr_r, self.tr_lim,
+                                             self.unmet_motor, self.delivered, self.decel_g, self.braking_mask, road)
+        self.p_trac = _axle_power_w(pt, "front", tr_f, self.vm) + _axle_power_w(pt, "rear", tr_r, self.vm)
+        self.idx = idx = np.nonzero(self.braking_mask)[0]
+        self.db, self.vb, self.gb = self.demand[idx], self.vm[idx], self.gm[idx]
+        nb = idx.size
+        self.cos_gb, self.sin_gb = np.empty(nb), np.empty(nb)
+        loads = [road[idx], *(np.empty(nb) for _ in range(8))]
+        kernels.compiled("braking_point_loads")(self.db, self.vb, self.gb, loads[0], mu, pv, self.cos_gb,
+                                                self.sin_gb, *loads[1:])
+        self.loads = BrakingLoads(*loads)
 
     def pack(self, battery):
         """:func:`blendopt.sim.kernels.pack_parameters` of the problem's battery (computed once)."""
         if self._pack is None:
             self._pack = kernels.pack_parameters(battery)
         return self._pack
+
+    def flag_parameters(self, model, regulation, stability_range_g):
+        """:func:`blendopt.sim.kernels.braking_trace_parameters` (kept per car, regulation and range)."""
+        key = (id(model), id(regulation), stability_range_g)
+        hit = self._flag_pars.get(key)
+        if hit is None or hit[0] is not model or hit[1] is not regulation:
+            hit = self._flag_pars[key] = (model, regulation,
+                                          kernels.braking_trace_parameters(model, regulation, stability_range_g))
+        return hit[2]
 
     def capacity(self, cap, soc0):
         """(motor-limited capacity (front, rear) [N] at the braking points, its DC power [W] or None)."""
@@ -172,6 +218,7 @@ def clear_cache() -> None:
     its motion again (a cold run, as the benchmarks time it).
     """
     _MOTIONS.clear()
+    _BY_IDENTITY.clear()
     _UNIT_PARS.clear()
 
 
@@ -181,6 +228,17 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
     v = np.asarray(speed_mps, dtype=float)
     g = np.asarray(grade_rad, dtype=float)
     objects = (model.vehicle, model.environment, problem.powertrain, problem.battery)
+    if all(_unchanging(x) for x in (t, v, g)):
+        # a Cycle's own arrays (read-only, owning their data): the same objects are the same trace
+        fast = (tuple(id(o) for o in objects), model.load_state, float(mu), id(t), id(v), id(g))
+        hit = _BY_IDENTITY.get(fast)
+        if hit is not None and all(a is b for a, b in zip(hit[0], (*objects, t, v, g), strict=True)):
+            entry = _MOTIONS.get(hit[2])
+            if entry is not None and entry[2] is hit[1]:
+                _MOTIONS[hit[2]] = _MOTIONS.pop(hit[2])  # most recently used last
+                return hit[1]
+    else:
+        fast = None
     key = (tuple(id(o) for o in objects), model.load_state, float(mu), t.size, hash(t.tobytes()),
            hash(v.tobytes()), g.shape, hash(g.tobytes()))
     hit = _MOTIONS.get(key)
@@ -189,6 +247,8 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
         if (all(a is b for a, b in zip(held, objects, strict=True)) and np.array_equal(t0, t)
                 and np.array_equal(v0, v) and np.array_equal(g0, g)):
             _MOTIONS[key] = _MOTIONS.pop(key)  # most recently used last
+            if fast is not None:
+                _remember(fast, (*objects, t, v, g), motion, key)
             return motion
     t_own, v_own, g_own = (np.array(x, dtype=float) for x in (t, v, g))
     for x in (t_own, v_own, g_own):
@@ -198,7 +258,68 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
     while len(_MOTIONS) > 1 and (len(_MOTIONS) > _CACHE_SIZE
                                  or sum(entry[2].n for entry in _MOTIONS.values()) > _CACHE_SAMPLES):
         _MOTIONS.pop(next(iter(_MOTIONS)))
+    if fast is not None:
+        _remember(fast, (*objects, t, v, g), motion, key)
     return motion
+
+
+def _unchanging(x: np.ndarray) -> bool:
+    """Whether an array cannot change under the simulator: read-only and owning its data (a Cycle's)."""
+    return not x.flags.writeable and x.base is None
+
+
+_BY_IDENTITY: dict = {}  # ids of the objects and arrays -> (those objects, the motion, its key in _MOTIONS)
+
+
+def _remember(fast, held, motion, key) -> None:
+    _BY_IDENTITY[fast] = (held, motion, key)
+    if len(_BY_IDENTITY) > 2 * _CACHE_SIZE:  # forget what _MOTIONS no longer holds
+        for k in [k for k, entry in _BY_IDENTITY.items() if entry[2] not in _MOTIONS]:
+            del _BY_IDENTITY[k]
+
+
+def _braking_flags_numpy(problem, strategy: Strategy, m: _Motion, forces, grip_b):
+    """Grip, ECE R13H and stability flags at the braking points (a bool array (3, points)).
+
+    The reference of :func:`blendopt.sim.kernels.braking_trace` (used without the compiled kernels).
+    """
+    model = strategy.model
+    ffb, frb, rfb, rrb = forces
+    front, rear = ffb + rfb, frb + rrb
+    total = front + rear
+    k1, k2, rate = braking.ece_utilisation(model, front, rear)
+    stab_ece, rate_ece = braking.ece_violations(problem.regulation, k1, k2, rate)
+    # adhesion utilisation (braking.adhesion_utilisation) with the loads at the deceleration the forces produce
+    fz1, fz2 = model.axle_loads_n((total + m.loads.road_n) / model.mass_kg, m.vb, m.gb)
+    u1, u2 = front / fz1, rear / fz2
+    active = total > 1.0
+    stab_range = getattr(strategy, "stability_range_g", None)
+    stability = u2 > u1 + 1e-6
+    if stab_range is not None:
+        stability &= (rate >= stab_range[0]) & (rate <= stab_range[1])
+    return np.stack([active & grip_b, active & (stab_ece | rate_ece), active & stability])
+
+
+def _braking_trace(problem, strategy: Strategy, m: _Motion, forces, unmet_b, grip_b):
+    """The braking points' forces and flags over the whole trace (zero / off where no brake acts).
+
+    Returns (friction front, friction rear, regen front, regen rear, unmet braking [N], flags (3, n) bool:
+    grip, ECE, stability). Compiled (:func:`blendopt.sim.kernels.braking_trace`) or in numpy.
+    """
+    n, idx = m.n, m.idx
+    out = [np.zeros(n) for _ in range(5)]
+    flags = np.zeros((3, n), dtype=bool)
+    if not kernels.jit_enabled():
+        for full, part in zip(out, (*forces, unmet_b), strict=True):
+            full[idx] = part
+        flags[:, idx] = _braking_flags_numpy(problem, strategy, m, forces, grip_b)
+        return (*out, flags)
+    pars = m.flag_parameters(strategy.model, problem.regulation, getattr(strategy, "stability_range_g", None))
+    c = np.ascontiguousarray
+    kernels.compiled("braking_trace")(idx, *(c(f, dtype=float) for f in forces), c(unmet_b, dtype=float),
+                                    c(grip_b, dtype=bool), m.loads.road_n, m.vb, m.cos_gb, m.sin_gb, pars, *out,
+                                    flags)
+    return (*out, flags)
 
 
 def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, settings: SimulationParams,
@@ -319,11 +440,8 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
             break
         battery_power = current * volt
     p_motor = np.where(limited, p_batt - aux, p_trac + p_regen)
-    ff, fr, rf, rr = (np.zeros(n) for _ in range(4))
     ffb, frb, rfb, rrb = forces
-    ff[idx], fr[idx], rf[idx], rr[idx] = ffb, frb, rfb, rrb
-    unmet_braking = np.zeros(n)
-    unmet_braking[idx] = unmet_b
+    ff, fr, rf, rr, unmet_braking, flags = _braking_trace(problem, strategy, m, forces, unmet_b, grip_b)
 
     # traction the powertrain delivered: the motor limit, then the battery's share where it capped the power
     delivered = m.delivered
@@ -335,23 +453,6 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     else:
         empty = np.zeros(n, dtype=bool)
 
-    # flags on the braking intervals (elsewhere no brake acts: every flag is off)
-    front, rear = ffb + rfb, frb + rrb
-    total = front + rear
-    k1, k2, rate = braking.ece_utilisation(model, front, rear)
-    stab_ece, rate_ece = braking.ece_violations(problem.regulation, k1, k2, rate)
-    # adhesion utilisation (braking.adhesion_utilisation) with the loads at the deceleration the forces produce
-    fz1, fz2 = model.axle_loads_n((total + m.loads.road_n) / model.mass_kg, vb, gb)
-    u1, u2 = front / fz1, rear / fz2
-    active = total > 1.0
-    stab_range = getattr(strategy, "stability_range_g", None)
-    stability = u2 > u1 + 1e-6
-    if stab_range is not None:
-        stability &= (rate >= stab_range[0]) & (rate <= stab_range[1])
-    flags = np.zeros((3, n), dtype=bool)
-    flags[0, idx] = active & grip_b
-    flags[1, idx] = active & (stab_ece | rate_ece)
-    flags[2, idx] = active & stability
     decel_g = m.decel_g
     pedal = np.zeros(n)
     if hasattr(strategy, "pedal_compensation_g"):
@@ -475,7 +576,7 @@ def _trace_sums(trace: Trace):
     out = np.empty(kernels.N_SUMS)
     counts = np.empty(4, dtype=np.int64)
     c = np.ascontiguousarray
-    kernels.kernel("trace_sums")(
+    kernels.compiled("trace_sums")(
         c(trace.dt_s), c(trace.v_mid_mps), c(trace.speed_mps), c(trace.wheel_force_n), c(trace.traction_n),
         c(trace.traction_delivered_n), c(trace.friction_front_n), c(trace.friction_rear_n),
         c(trace.regen_front_n), c(trace.regen_rear_n), c(trace.unmet_braking_n), c(trace.battery_power_w),

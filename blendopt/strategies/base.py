@@ -17,10 +17,12 @@ from typing import ClassVar
 
 import numpy as np
 
+from blendopt import jit
 from blendopt.errors import BlendoptError
 from blendopt.params import FrictionBrakes
 from blendopt.physics.limits import DesignCapacity, RegenCapacity
 from blendopt.physics.vehicle import VehicleModel
+from blendopt.strategies.grip_kernel import grip_layer
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,6 +172,17 @@ def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps
         lim2 = np.maximum(mu * fz2, 0.0)
     else:
         met, unmet, lim1, lim2 = loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n
+    arrays = (demand, met, unmet, lim1, lim2, split.friction_front_n, split.friction_rear_n, split.regen_front_n,
+              split.regen_rear_n)
+    if demand.ndim == 1 and demand.size > 16 and all(np.shape(x) == demand.shape for x in arrays) \
+            and jit.enabled():
+        # the simulator's points: compiled (blendopt.strategies.grip_kernel, these formulas on floats)
+
+        c = np.ascontiguousarray
+        out = [np.empty(demand.shape) for _ in range(4)]
+        grip, short = np.empty(demand.shape, dtype=bool), np.empty(demand.shape)
+        jit.compile_kernel(grip_layer)(*(c(x, dtype=float) for x in arrays), *out, grip, short)
+        return BrakeSplit(*out, grip, short)
     f1, f2 = split.front_n, split.rear_n
     tol = 1e-9 * np.maximum(demand, 1.0)
     short = unmet > tol
@@ -190,6 +203,12 @@ def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps
     regen1 = np.where(over1, 0.0, np.minimum(split.regen_front_n, new1))
     regen2 = np.where(over2, 0.0, np.minimum(split.regen_rear_n, new2))
     return BrakeSplit(new1 - regen1, new2 - regen2, regen1, regen2, over1 | over2, unmet)
+
+
+def _full(x, shape) -> np.ndarray:
+    """``x`` [-] as a float array of ``shape`` (a scalar filled; an array of that shape as it is)."""
+    a = np.asarray(x, dtype=float)
+    return a if a.shape == shape else np.full(shape, a)
 
 
 @dataclass(frozen=True, slots=True)
@@ -274,15 +293,22 @@ class Strategy(ABC):
         the same points, when the caller has them (the same numbers, computed once).
         """
         demand = np.asarray(demand_n, dtype=float)
-        if np.any(demand < 0) or not np.all(np.isfinite(demand)):
+        # finite and >= 0 (the smallest is >= 0 and the sum finite; NaN fails both)
+        if demand.size and not (demand.min() >= 0 and np.isfinite(demand.sum())):
             raise BlendoptError("demand_n: expected finite brake forces >= 0 [N]")
-        rate = demand / self.model.weight_n
+        weight = self.model.weight_n
+        rate = demand / weight
         v = np.asarray(speed_mps, dtype=float)
         grade = np.asarray(grade_rad, dtype=float)
         road = self.model.road_load_n(v, grade) if loads is None else loads.road_n
-        decel = (demand + road) / self.model.weight_n
-        point = OperatingPoint.of(decel, v, soc, mu, grade, rate, loads)
-        demand = np.broadcast_to(demand, point.rate.shape).astype(float)
+        decel = (demand + road) / weight
+        shape = demand.shape
+        if loads is not None and v.shape == shape and grade.shape == shape and decel.shape == shape:
+            # the simulator's points: every array already has the points' shape (no broadcast or copies)
+            point = OperatingPoint(decel, v, _full(soc, shape), _full(mu, shape), grade, rate, loads)
+        else:
+            point = OperatingPoint.of(decel, v, soc, mu, grade, rate, loads)
+            demand = np.broadcast_to(demand, point.rate.shape).astype(float)
         cap_front, cap_rear = self.capacity(point.speed_mps, point.soc) if capacity is None else capacity
         own = self._split(point, demand, np.asarray(cap_front, float), np.asarray(cap_rear, float))
         return enforce_grip(self.model, own, demand, point.mu, point.speed_mps, point.grade_rad, loads)

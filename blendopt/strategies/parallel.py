@@ -66,11 +66,16 @@ class ReferenceParallel(Strategy):
         """
         z = np.asarray(decel_g, dtype=float)
         need = np.asarray(friction_n, dtype=float)
+        z, need = np.broadcast_arrays(z, need)
         scheduled = np.interp(z, self._pedal_grid, self._friction_map)
-        # invert on the strictly increasing part of the map (it is flat at zero below the jump-in)
-        start = int(np.searchsorted(self._friction_map, 0.0, side="right")) - 1
-        pedal = np.interp(need, self._friction_map[start:], self._pedal_grid[start:])
-        return np.where(need > scheduled * (1 + 1e-9) + 1e-6, np.maximum(pedal - z, 0.0), 0.0)
+        short = need > scheduled * (1 + 1e-9) + 1e-6
+        out = np.zeros(z.shape)
+        if short.any():
+            # invert on the strictly increasing part of the map (it is flat at zero below the jump-in)
+            start = int(np.searchsorted(self._friction_map, 0.0, side="right")) - 1
+            pedal = np.interp(need[short], self._friction_map[start:], self._pedal_grid[start:])
+            out[short] = np.maximum(pedal - z[short], 0.0)
+        return out
 
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
         # the pedal commands brake force: the blending map is read at the brakes' braking rate z = F/(m g)

@@ -1,0 +1,67 @@
+"""Compiled loops (numba), optional: whether they are used, and how a plain-Python loop is compiled.
+
+A compiled kernel here is always a plain Python function over floats and arrays,
+which stays the reference: the same source runs undecorated without numba or
+with ``BLENDOPT_NO_JIT=1`` in the environment, and tests check both agree.
+Helpers a kernel calls are compiled too and bound in its globals, so the
+reference calls the Python helpers and the compiled kernel the compiled ones.
+The simulator's kernels are :mod:`blendopt.sim.kernels`, the ABS/EBD layer's
+:mod:`blendopt.strategies.grip_kernel`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}  # x/0 gives inf or nan, as in numpy
+
+_HAVE_NUMBA: bool | None = None  # whether numba imports (found out once)
+_COMPILED: dict = {}  # id of the Python function -> (the function, its compiled version)
+
+
+def enabled() -> bool:
+    """Whether compiled kernels are used (numba importable and BLENDOPT_NO_JIT unset)."""
+    global _HAVE_NUMBA
+    if os.environ.get("BLENDOPT_NO_JIT"):
+        return False
+    if _HAVE_NUMBA is None:
+        try:
+            import numba  # noqa: F401
+        except ImportError:
+            _HAVE_NUMBA = False
+        else:
+            _HAVE_NUMBA = True
+    return _HAVE_NUMBA
+
+
+def compile_kernel(func, helpers: dict | None = None):
+    """``func`` compiled (once), with the helper functions ``helpers`` (name -> function) compiled and bound.
+
+    For callers that checked :func:`enabled`.
+    """
+    hit = _COMPILED.get(id(func))
+    if hit is not None and hit[0] is func:
+        return hit[1]
+    import numba
+
+    glb = {"math": math, **{name: _compiled_helper(f) for name, f in (helpers or {}).items()}}
+    # rebind the helpers the loop calls to their compiled versions
+    clone = type(func)(func.__code__, {**func.__globals__, **glb}, func.__name__, func.__defaults__, func.__closure__)
+    out = numba.njit(**OPTIONS)(clone)
+    _COMPILED[id(func)] = (func, out)
+    return out
+
+
+def _compiled_helper(f):
+    hit = _COMPILED.get(id(f))
+    if hit is not None and hit[0] is f:
+        return hit[1]
+    import numba
+
+    out = numba.njit(**OPTIONS)(f)
+    _COMPILED[id(f)] = (f, out)
+    return out
+
+
+__all__ = ["OPTIONS", "compile_kernel", "enabled"]

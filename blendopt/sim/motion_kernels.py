@@ -1,0 +1,163 @@
+"""A speed trace's strategy-independent preparation on floats (the simulator's ``_Motion``), compiled with numba.
+
+The same formulas, in the same order, as the numpy functions they replace in the
+simulator (which stay the reference, used without numba and by the rest of the
+package): :func:`blendopt.sim.analysis.wheel_force` (eq. 3.1 solved for the
+tractive force), the road load and axle loads of
+:class:`blendopt.physics.vehicle.VehicleModel` (eqs. 1.2-1.4, 3.1-3.3), the motor
+traction envelope of :mod:`blendopt.physics.powertrain` and the braking points'
+:func:`blendopt.strategies.base.braking_loads`. Compiled by
+:func:`blendopt.sim.kernels.compiled`; tests check both against the numpy path.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# vehicle parameter vector (vehicle_parameters): indices
+_M, _G, _W, _A, _B, _H, _L, _HALF_RHO, _CX, _S, _HD, _CZS, _SHARE, _CD, _F0, _K, _CZ = range(17)
+
+
+def vehicle_parameters(model) -> np.ndarray:
+    """Parameter vector of a car in its load state for the kernels of this module.
+
+    m [kg], g [m/s^2], W [N], a, b, h, l [m], 1/2 rho [kg/m^3], C_x [-], S [m^2], drag height [m],
+    C_z S [m^2], downforce front share [-], 1/2 rho C_x S [kg/m], f0 [-], K [s^2/m^2], 1/2 rho C_z S [kg/m]
+    (the last four as :meth:`~blendopt.physics.vehicle.VehicleModel.road_load_terms` forms them).
+    """
+    env, aero, rr = model.environment, model.vehicle.aero, model.vehicle.rolling_resistance
+    rho = env.air_density_kgpm3
+    return np.array([model.mass_kg, model.g, model.weight_n, model.a_m, model.b_m, model.h_m, model.l_m, 0.5 * rho,
+                     aero.drag_coefficient, aero.frontal_area_m2, aero.drag_height_m, aero.downforce_area_m2,
+                     aero.downforce_front_share, 0.5 * rho * aero.drag_coefficient * aero.frontal_area_m2, rr.f0,
+                     rr.k_s2pm2, 0.5 * rho * aero.downforce_area_m2], dtype=float)
+
+
+def traction_parameters(unit, wheel_radius_m: float) -> np.ndarray:
+    """Traction envelope of a drive unit for :func:`motion_intervals` (zeros: no unit on the axle).
+
+    present [-], wheel radius [m], motor count, gear ratio, transmission efficiency [-], peak torque [N m],
+    peak power [W], speed limit [rpm].
+    """
+    if unit is None:
+        return np.zeros(8)
+    m = unit.motor
+    return np.array([1.0, wheel_radius_m, unit.count, unit.gear_ratio, unit.transmission_efficiency,
+                     m.peak_torque_nm, m.peak_power_w, m.max_speed_rpm], dtype=float)
+
+
+def _road_load(v, ca, sa, p):
+    # VehicleModel.road_load_terms: drag + rolling (f0 + K V^2)(W cos a + C_z q) + W sin a, rolling off at standstill
+    v2 = v * v
+    moving = 1.0 if v > 0.0 else 0.0
+    normal = p[_W] * ca + p[_CZ] * v * v
+    return p[_CD] * v2 + (p[_F0] + p[_K] * v2) * normal * moving + p[_W] * sa
+
+
+def _axle_loads(d, v, ca, sa, p):
+    # VehicleModel.axle_loads_n: (F_z1, F_z2) at deceleration d [m/s^2], speed v, grade cos / sin
+    m, g, h, l = p[_M], p[_G], p[_H], p[_L]
+    q = p[_HALF_RHO] * v * v
+    down = q * p[_CZS]
+    moment = q * p[_CX] * p[_S] * p[_HD]
+    fz1 = (m * g * (p[_B] * ca - h * sa) + m * d * h - moment) / l + down * p[_SHARE]
+    fz2 = (m * g * (p[_A] * ca + h * sa) - m * d * h + moment) / l + down * (1.0 - p[_SHARE])
+    return fz1, fz2
+
+
+def _traction_limit(v, u):
+    # powertrain.unit_traction_force_limit_n of one unit (0 without one)
+    if u[0] == 0.0:
+        return 0.0
+    r, count, gear, eta_t = u[1], u[2], u[3], u[4]
+    n = v / r * gear * (60.0 / (2.0 * math.pi))
+    n = abs(n)
+    omega = max(n, 1e-9) * (2.0 * math.pi / 60.0)
+    t = min(u[5], u[6] / omega)
+    if not n < u[7]:
+        t = 0.0
+    return count * t * gear * eta_t / r
+
+
+def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, demand, traction, tr_f, tr_r, tr_lim,
+                     unmet_motor, delivered, decel_g, braking, road):
+    """Per interval of a speed trace: wheel force, braking / traction parts and the traction the motors take.
+
+    Parameters
+    ----------
+    t, v, g : ndarray
+        Sample times [s], speeds [m/s] and grades [rad].
+    p : ndarray
+        :func:`vehicle_parameters`.
+    unit_f, unit_r : ndarray
+        :func:`traction_parameters` of the front and rear axle's unit.
+    dt, vm, acc, gm, force, demand, traction, tr_f, tr_r, tr_lim, unmet_motor, delivered, decel_g, braking, road
+        Outputs per interval (written in place): length [s], mean speed [m/s], acceleration [m/s^2], mean grade
+        [rad], wheel force [N] (0 standing), brake demand and traction [N], traction per axle, shared in
+        proportion to the axles' limits and capped by them [N], the total limit [N], whether the demand exceeds
+        it, the traction delivered [N], the demanded deceleration [g] while braking, the braking flag and the
+        road load [N].
+    """
+    m, gg = p[_M], p[_G]
+    for k in range(dt.shape[0]):
+        d_t = t[k + 1] - t[k]
+        vmk = 0.5 * (v[k + 1] + v[k])
+        ak = (v[k + 1] - v[k]) / d_t
+        gmk = 0.5 * (g[k + 1] + g[k])
+        rl = _road_load(vmk, math.cos(gmk), math.sin(gmk), p)
+        f = 0.0 if (v[k + 1] == 0.0 and v[k] == 0.0) else m * ak + rl
+        dt[k], vm[k], acc[k], gm[k], force[k], road[k] = d_t, vmk, ak, gmk, f, rl
+        b = f < 0.0
+        braking[k] = b
+        demand[k] = -f if b else 0.0
+        tr = 0.0 if b else f
+        traction[k] = tr
+        decel_g[k] = -ak / gg if b else 0.0
+        lim_f = _traction_limit(vmk, unit_f)
+        lim_r = _traction_limit(vmk, unit_r)
+        total = lim_f + lim_r
+        share = lim_f / total if total > 0 else 0.5
+        tr_f[k] = min(tr * share, lim_f)
+        tr_r[k] = min(tr * (1 - share), lim_r)
+        tr_lim[k] = total
+        unmet_motor[k] = tr > total * (1 + 1e-9)
+        delivered[k] = min(tr, total)
+
+
+def braking_point_loads(db, vb, gb, road_b, mu, p, cos_b, sin_b, decel, fz1, fz2, ideal, met, unmet, grip1, grip2):
+    """:func:`blendopt.strategies.base.braking_loads` at the braking points, one grip ``mu`` [-] (in place).
+
+    Inputs: demand [N], speed [m/s], grade [rad] and road load [N] per point. Outputs: the grade's cosine and
+    sine, the deceleration the demand produces with the road loads [m/s^2], the axle loads there [N], the
+    ideal front share [-], the demand grip can give and the rest [N] (grip capacity: both axles at mu F_z, less
+    where the rear lifts first), and mu F_z of each axle at the deceleration of the met demand (>= 0) [N].
+    """
+    m, h, l = p[_M], p[_H], p[_L]
+    mhl = m * h / l
+    for j in range(db.shape[0]):
+        dem, v, rl = db[j], vb[j], road_b[j]
+        ca, sa = math.cos(gb[j]), math.sin(gb[j])
+        cos_b[j], sin_b[j] = ca, sa
+        d = (dem + rl) / m
+        f1, f2 = _axle_loads(d, v, ca, sa, p)
+        decel[j], fz1[j], fz2[j] = d, f1, f2
+        ideal[j] = f1 / (f1 + f2)
+        # grip_capacity_n
+        z1, z2 = _axle_loads(0.0, v, ca, sa, p)
+        total = mu * (z1 + z2)
+        lift = m * (z2 / mhl) - rl
+        cap = max(min(total, max(lift, 0.0)), 0.0)
+        mt = min(dem, cap)
+        met[j], unmet[j] = mt, dem - mt
+        if mt != dem:  # the loads at the deceleration of what grip gives
+            f1, f2 = _axle_loads((mt + rl) / m, v, ca, sa, p)
+        grip1[j] = max(mu * f1, 0.0)
+        grip2[j] = max(mu * f2, 0.0)
+
+
+HELPERS = {"_road_load": _road_load, "_axle_loads": _axle_loads, "_traction_limit": _traction_limit}
+KERNELS = {"motion_intervals": motion_intervals, "braking_point_loads": braking_point_loads}
+
+__all__ = ["braking_point_loads", "motion_intervals", "traction_parameters", "vehicle_parameters"]

@@ -1,0 +1,148 @@
+"""The simulator's compiled preparation, ABS/EBD layer and braking flags (issue 9) against their numpy paths.
+
+Each compiled kernel runs the formulas of a numpy function the rest of the package uses (and the
+other tests check against closed forms); here the two must agree on real runs where every branch
+acts: grade, downforce, a grip-limited demand, ECE and stability events, a battery near full.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from blendopt import get_cycle, load_problem, make_strategy, simulate, strategy_names
+from blendopt.cycles import Cycle
+from blendopt.sim import kernels
+from blendopt.sim import simulate as sim
+from blendopt.strategies.base import BrakeSplit, braking_loads, enforce_grip
+
+pytestmark = pytest.mark.skipif(not kernels.jit_enabled(), reason="numba not installed or BLENDOPT_NO_JIT set")
+
+
+def _graded(cycle: Cycle) -> Cycle:
+    """The cycle on a rolling road, -5 % to +8 % (every grade term of the road and axle loads acts)."""
+    t = cycle.time_s
+    grade = np.arctan(0.065 * np.sin(t / 60.0) + 0.015)
+    return Cycle(name=cycle.name + "_graded", time_s=t, speed_mps=cycle.speed_mps, grade_rad=grade)
+
+
+def _motion(problem, cycle, mu, monkeypatch, compiled):
+    model = make_strategy("friction", problem).model
+    if not compiled:
+        monkeypatch.setenv("BLENDOPT_NO_JIT", "1")
+    try:
+        return sim._Motion(problem, model, cycle.time_s, cycle.speed_mps, cycle.grade(), mu)
+    finally:
+        monkeypatch.delenv("BLENDOPT_NO_JIT", raising=False)
+
+
+@pytest.mark.parametrize("name,cycle,mu", [("urban_fwd", "wltc3b", 1.0), ("urban_awd", "us06", 0.2),
+                                           ("sc19", "fsae_endurance", 1.5)])
+@pytest.mark.parametrize("graded", [False, True])
+def test_compiled_preparation_is_the_numpy_one(name, cycle, mu, graded, monkeypatch):
+    """Every array of the prepared motion (wheel force, traction split and power, braking points and
+    their loads, grip capacity) the same as numpy's to 1e-12 relative; on the low-grip US06 the
+    grip capacity binds (a met demand below the demand) and its branch is compared too."""
+    problem = load_problem(name)
+    cyc = get_cycle(cycle)
+    if graded:
+        cyc = _graded(cyc)
+    calls = []
+    real = kernels.compiled
+
+    def spy(kernel_name):
+        calls.append(kernel_name)
+        return real(kernel_name)
+
+    monkeypatch.setattr(kernels, "compiled", spy)
+    fast = _motion(problem, cyc, mu, monkeypatch, compiled=True)
+    monkeypatch.setattr(kernels, "compiled", real)
+    assert "motion_intervals" in calls and "braking_point_loads" in calls  # the compiled path ran
+    ref = _motion(problem, cyc, mu, monkeypatch, compiled=False)
+    arrays = {k: v for k, v in vars(ref).items() if isinstance(v, np.ndarray)}
+    arrays.update({f"loads.{f.name}": getattr(ref.loads, f.name) for f in dataclasses.fields(ref.loads)})
+    assert len(arrays) > 25
+    for key, want in arrays.items():
+        got = getattr(fast.loads, key[6:]) if key.startswith("loads.") else getattr(fast, key)
+        assert got.shape == want.shape and got.dtype == want.dtype, key
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9, err_msg=key)
+    if mu < 1.0:
+        assert np.any(ref.loads.unmet_n > 1.0)  # the grip capacity's branch was exercised
+
+
+def _split_arrays(rng, n, scale):
+    ff, fr, rf, rr = (rng.uniform(0.0, scale, n) for _ in range(4))
+    return BrakeSplit(ff, fr, rf, rr)
+
+
+@pytest.mark.parametrize("mu", [1.0, 0.25])
+def test_compiled_grip_layer_is_enforce_grip_in_numpy(urban, mu, monkeypatch):
+    """Random splits, many over one axle's grip (and, at mu = 0.25, demands beyond total grip): the
+    compiled ABS/EBD layer gives numpy's forces, flags and shortfall; and where nothing is over grip,
+    the split comes back unchanged with no shortfall."""
+    rng = np.random.default_rng(9)
+    model = make_strategy("friction", urban).model
+    n = 400
+    v = rng.uniform(0.0, 40.0, n)
+    for scale in (500.0, 4000.0):
+        split = _split_arrays(rng, n, scale)
+        demand = np.asarray(split.total_n)
+        loads = braking_loads(model, demand, mu, v, 0.0)
+        fast = enforce_grip(model, split, demand, mu, v, loads=loads)
+        monkeypatch.setenv("BLENDOPT_NO_JIT", "1")
+        ref = enforce_grip(model, split, demand, mu, v, loads=loads)
+        monkeypatch.delenv("BLENDOPT_NO_JIT")
+        for f in ("friction_front_n", "friction_rear_n", "regen_front_n", "regen_rear_n", "unmet_n"):
+            np.testing.assert_allclose(getattr(fast, f), getattr(ref, f), rtol=1e-13, atol=1e-9, err_msg=f)
+        np.testing.assert_array_equal(fast.grip_limited, ref.grip_limited)
+        if scale == 4000.0:
+            assert ref.grip_limited.sum() > 20  # the layer acted at many points
+            assert (mu < 1.0) == bool(np.any(ref.unmet_n > 1.0))  # beyond total grip only on the wet road
+    small = _split_arrays(rng, n, 100.0)
+    demand = np.asarray(small.total_n)
+    out = enforce_grip(model, small, demand, 1.0, v, loads=braking_loads(model, demand, 1.0, v, 0.0))
+    np.testing.assert_array_equal(out.regen_front_n, small.regen_front_n)
+    assert not out.grip_limited.any() and not np.any(out.unmet_n)
+
+
+def _kpis(result):
+    k = result.kpis
+    return {"eta_b": k.braking_efficiency_pct, "regen": k.regen_energy_kwh, "soc_end": k.soc_end,
+            "grip": k.violations.grip, "ece": k.violations.ece, "stability": k.violations.stability,
+            "grip_s": k.violation_duration_s.grip, "ece_s": k.violation_duration_s.ece,
+            "stability_s": k.violation_duration_s.stability, "pedal": k.pedal_compensation_mean_g,
+            "unmet": k.unmet_braking_kwh}
+
+
+@pytest.mark.parametrize("mu,soc0", [(1.0, None), (0.3, None), (1.0, 0.79)])
+def test_every_strategy_gives_the_same_kpis_compiled_or_not(urban, monkeypatch, mu, soc0):
+    """All six heuristics on a graded US06: on dry road, on mu = 0.3 (grip-limited demands, ABS acting,
+    flags raised) and at the regen taper (battery-bound re-splits); every KPI and event count the same
+    with and without the compiled kernels."""
+    cycle = _graded(get_cycle("us06"))
+    settings = dataclasses.replace(urban.simulation, road_grip=mu,
+                                   initial_soc=urban.simulation.initial_soc if soc0 is None else soc0)
+    events = 0
+    for name in strategy_names(urban):
+        fast = _kpis(simulate(urban, name, cycle, settings=settings))
+        monkeypatch.setenv("BLENDOPT_NO_JIT", "1")
+        ref = _kpis(simulate(urban, name, cycle, settings=settings))
+        monkeypatch.delenv("BLENDOPT_NO_JIT")
+        for key in ref:
+            assert fast[key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), (name, key)
+        events += ref["grip"] + ref["ece"] + ref["stability"]
+    if mu < 1.0:
+        assert events > 0  # the flags' branches were compared, not only their off state
+
+
+def test_a_cycle_keeps_its_own_read_only_copy():
+    """The simulator recognises a cycle by its arrays' identity, so a Cycle must not change: it copies
+    what it is given and its arrays refuse writes."""
+    t = np.arange(0.0, 60.0)
+    v = np.minimum(t, 59.0 - t).clip(0.0) * 0.5
+    cyc = Cycle(name="tri", time_s=t, speed_mps=v)
+    v[:] = 0.0  # the caller's array changes ...
+    assert cyc.speed_mps.max() == pytest.approx(14.5)  # ... the cycle's does not
+    with pytest.raises(ValueError):
+        cyc.speed_mps[3] = 1.0
+    assert cyc.grade() is cyc.grade() and not cyc.grade().flags.writeable
