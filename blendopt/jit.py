@@ -6,7 +6,7 @@ with ``BLENDOPT_NO_JIT=1`` in the environment, and tests check both agree.
 Helpers a kernel calls are compiled too and bound in its globals, so the
 reference calls the Python helpers and the compiled kernel the compiled ones.
 The simulator's kernels are :mod:`blendopt.sim.kernels`, the ABS/EBD layer's
-:mod:`blendopt.strategies.grip_kernel`.
+:mod:`blendopt.strategies.kernels`.
 """
 
 from __future__ import annotations
@@ -38,30 +38,25 @@ def enabled() -> bool:
 def compile_kernel(func, helpers: dict | None = None):
     """``func`` compiled (once), with the helper functions ``helpers`` (name -> function) compiled and bound.
 
-    For callers that checked :func:`enabled`.
+    Helpers are compiled in their order, each seeing the ones before it (list a helper after those
+    it calls). For callers that checked :func:`enabled`.
     """
     hit = _COMPILED.get(id(func))
     if hit is not None and hit[0] is func:
         return hit[1]
     import numba
 
-    glb = {"math": math, **{name: _compiled_helper(f) for name, f in (helpers or {}).items()}}
-    # rebind the helpers the loop calls to their compiled versions
-    clone = type(func)(func.__code__, {**func.__globals__, **glb}, func.__name__, func.__defaults__, func.__closure__)
-    out = numba.njit(**OPTIONS)(clone)
+    glb = {"math": math}
+    for name, f in (helpers or {}).items():
+        glb[name] = numba.njit(inline="always", **OPTIONS)(_bound(f, glb))  # inlined: no refcounted array call
+    out = numba.njit(**OPTIONS)(_bound(func, glb))
     _COMPILED[id(func)] = (func, out)
     return out
 
 
-def _compiled_helper(f):
-    hit = _COMPILED.get(id(f))
-    if hit is not None and hit[0] is f:
-        return hit[1]
-    import numba
-
-    out = numba.njit(**OPTIONS)(f)
-    _COMPILED[id(f)] = (f, out)
-    return out
+def _bound(func, glb: dict):
+    """A copy of ``func`` whose globals name the compiled helpers ``glb`` instead of the Python ones."""
+    return type(func)(func.__code__, {**func.__globals__, **glb}, func.__name__, func.__defaults__, func.__closure__)
 
 
 __all__ = ["OPTIONS", "compile_kernel", "enabled"]

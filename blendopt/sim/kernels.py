@@ -150,6 +150,51 @@ def battery_recursion(start, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid
     return -1
 
 
+def battery_inputs(idx, p_regen_b, p_cap_b, capped, p_trac, aux, p_base, p_regen, p_cap, has_cap):
+    """The battery recursion's inputs over all intervals from the braking points' (in place).
+
+    ``p_base`` = traction DC power + auxiliaries [W]; ``p_regen`` the regen DC power [W] at the braking
+    intervals ``idx`` (0 elsewhere); where ``capped`` (a battery-limited capacity), ``p_cap`` its DC power
+    [W] and ``has_cap`` set at them.
+    """
+    for k in range(p_trac.shape[0]):
+        p_base[k] = p_trac[k] + aux
+        p_regen[k] = 0.0
+        p_cap[k] = 0.0
+        has_cap[k] = False
+    for j in range(idx.shape[0]):
+        k = idx[j]
+        p_regen[k] = p_regen_b[j]
+        if capped:
+            p_cap[k] = p_cap_b[j]
+            has_cap[k] = True
+
+
+def battery_outputs(limited, p_batt, current, volt, soc, p_trac, p_regen, aux, delivered_in, empty_soc, p_motor,
+                    battery_power, delivered, empty):
+    """What the trace keeps of the battery recursion (in place).
+
+    Motor DC power (the battery's less the auxiliaries where the discharge limit capped it, else traction +
+    regen) [W], battery power U I [W], the traction delivered (its motor-limited value times the share of
+    its power the battery gave, where it capped it) [N], and whether a capped interval starts at or below
+    the window's bottom ``empty_soc`` (+1e-9).
+    """
+    for k in range(p_trac.shape[0]):
+        battery_power[k] = current[k] * volt[k]
+        if limited[k]:
+            pm = p_batt[k] - aux
+            p_motor[k] = pm
+            fraction = 0.0
+            if p_trac[k] > 0:
+                fraction = min(max(pm / p_trac[k], 0.0), 1.0)
+            delivered[k] = delivered_in[k] * fraction
+            empty[k] = soc[k] <= empty_soc + 1e-9
+        else:
+            p_motor[k] = p_trac[k] + p_regen[k]
+            delivered[k] = delivered_in[k]
+            empty[k] = False
+
+
 def driver_loop(vref, aref, cos_g, sin_g, bf, lim_grid, grid_step, pars, v_out):
     """Forward mode's driver and point mass over the cycle's steps (fills ``v_out`` [m/s]).
 
@@ -538,7 +583,7 @@ def braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, s
 
 REFERENCE = {"battery_recursion": battery_recursion, "driver_loop": driver_loop, "lap_pass": lap_pass,
              "unit_power": unit_power, "trace_sums": trace_sums,
-             "braking_trace": braking_trace, **motion_kernels.KERNELS}
+             "braking_trace": braking_trace, "battery_inputs": battery_inputs, "battery_outputs": battery_outputs, **motion_kernels.KERNELS}
 
 
 def jit_enabled() -> bool:
@@ -572,5 +617,5 @@ def pack_parameters(battery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return b.ocv.soc.astype(float), (b.ocv.ocv_v * b.cells_series).astype(float), pars
 
 
-__all__ = ["battery_recursion", "braking_trace", "braking_trace_parameters", "compiled", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters", "trace_sums",
+__all__ = ["battery_inputs", "battery_outputs", "battery_recursion", "braking_trace", "braking_trace_parameters", "compiled", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters", "trace_sums",
            "unit_parameters", "unit_power"]

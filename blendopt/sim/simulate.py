@@ -364,12 +364,20 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
 
     aux = settings.auxiliary_power_w
     soc0 = settings.initial_soc
-    p_base = p_trac + aux
     forces = forces0
     grip_b, unmet_b = grip0, unmet0
-    p_regen = np.zeros(n)
-    p_regen[idx] = p_regen0
     limited = np.zeros(n, dtype=bool)
+    jit = kernels.jit_enabled()
+    if battery is not None and jit:
+        p_base, p_regen, p_cap = np.empty(n), np.empty(n), np.empty(n)
+        has_cap = np.empty(n, dtype=bool)
+        kernels.compiled("battery_inputs")(idx, p_regen0, p_cap0 if battery_limited_capacity else p_regen0,
+                                           battery_limited_capacity, p_trac, float(aux), p_base, p_regen, p_cap,
+                                           has_cap)
+    else:
+        p_base = p_trac + aux
+        p_regen = np.zeros(n)
+        p_regen[idx] = p_regen0
     if battery is None:
         soc = np.full(n + 1, soc0)
         p_batt = p_base + p_regen
@@ -379,11 +387,12 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     else:
         # the battery: one exact causal pass; where the charge limit at the SoC scales the regen capacity the
         # pass stops, the strategy is re-split at that interval and the pass resumes there
-        p_cap = np.zeros(n)
-        has_cap = np.zeros(n, dtype=bool)
-        if battery_limited_capacity:
-            p_cap[idx] = p_cap0
-            has_cap[idx] = True
+        if not jit:
+            p_cap = np.zeros(n)
+            has_cap = np.zeros(n, dtype=bool)
+            if battery_limited_capacity:
+                p_cap[idx] = p_cap0
+                has_cap[idx] = True
         soc_grid, ocv_grid, pars = m.pack(battery)
         soc = np.empty(n + 1)
         p_batt = np.empty(n)
@@ -438,20 +447,28 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
             else:
                 raise BlendoptError("simulate: the battery's charge limit did not settle (SoC fixed point)")
             break
-        battery_power = current * volt
-    p_motor = np.where(limited, p_batt - aux, p_trac + p_regen)
     ffb, frb, rfb, rrb = forces
     ff, fr, rf, rr, unmet_braking, flags = _braking_trace(problem, strategy, m, forces, unmet_b, grip_b)
-
-    # traction the powertrain delivered: the motor limit, then the battery's share where it capped the power
-    delivered = m.delivered
-    if limited.any():
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fraction = np.where(p_trac > 0, np.clip(p_motor / p_trac, 0.0, 1.0), 0.0)
-        delivered = np.where(limited, delivered * fraction, delivered)
-        empty = limited & (soc[:-1] <= battery.discharge_min_soc + 1e-9)
+    # motor and battery power; traction the powertrain delivered: the motor limit, then the battery's share
+    # where it capped the power
+    if battery is not None and jit:
+        p_motor, battery_power, delivered = np.empty(n), np.empty(n), np.empty(n)
+        empty = np.empty(n, dtype=bool)
+        kernels.compiled("battery_outputs")(limited, p_batt, current, volt, soc, p_trac, p_regen, float(aux),
+                                            m.delivered, battery.discharge_min_soc, p_motor, battery_power,
+                                            delivered, empty)
     else:
-        empty = np.zeros(n, dtype=bool)
+        if battery is not None:
+            battery_power = current * volt
+        p_motor = np.where(limited, p_batt - aux, p_trac + p_regen)
+        delivered = m.delivered
+        if limited.any():
+            with np.errstate(divide="ignore", invalid="ignore"):
+                fraction = np.where(p_trac > 0, np.clip(p_motor / p_trac, 0.0, 1.0), 0.0)
+            delivered = np.where(limited, delivered * fraction, delivered)
+            empty = limited & (soc[:-1] <= battery.discharge_min_soc + 1e-9)
+        else:
+            empty = np.zeros(n, dtype=bool)
 
     decel_g = m.decel_g
     pedal = np.zeros(n)

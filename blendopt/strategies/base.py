@@ -22,7 +22,7 @@ from blendopt.errors import BlendoptError
 from blendopt.params import FrictionBrakes
 from blendopt.physics.limits import DesignCapacity, RegenCapacity
 from blendopt.physics.vehicle import VehicleModel
-from blendopt.strategies.grip_kernel import grip_layer
+from blendopt.strategies.kernels import grip_layer
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,7 +176,7 @@ def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps
               split.regen_rear_n)
     if demand.ndim == 1 and demand.size > 16 and all(np.shape(x) == demand.shape for x in arrays) \
             and jit.enabled():
-        # the simulator's points: compiled (blendopt.strategies.grip_kernel, these formulas on floats)
+        # the simulator's points: compiled (blendopt.strategies.kernels, these formulas on floats)
 
         c = np.ascontiguousarray
         out = [np.empty(demand.shape) for _ in range(4)]
@@ -293,8 +293,9 @@ class Strategy(ABC):
         the same points, when the caller has them (the same numbers, computed once).
         """
         demand = np.asarray(demand_n, dtype=float)
-        # finite and >= 0 (the smallest is >= 0 and the sum finite; NaN fails both)
-        if demand.size and not (demand.min() >= 0 and np.isfinite(demand.sum())):
+        # finite and >= 0 (the smallest is >= 0 and the sum finite; NaN fails both); the simulator's points
+        # (``loads`` given) come from a validated cycle's wheel force, max(-F, 0)
+        if loads is None and demand.size and not (demand.min() >= 0 and np.isfinite(demand.sum())):
             raise BlendoptError("demand_n: expected finite brake forces >= 0 [N]")
         weight = self.model.weight_n
         rate = demand / weight

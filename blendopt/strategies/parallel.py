@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from blendopt import jit
+from blendopt.strategies import kernels
 from blendopt.strategies.base import BrakeSplit, OperatingPoint, Strategy
 
 
@@ -67,12 +69,16 @@ class ReferenceParallel(Strategy):
         z = np.asarray(decel_g, dtype=float)
         need = np.asarray(friction_n, dtype=float)
         z, need = np.broadcast_arrays(z, need)
+        # invert on the strictly increasing part of the map (it is flat at zero below the jump-in)
+        start = int(np.searchsorted(self._friction_map, 0.0, side="right")) - 1
+        out = np.zeros(z.shape)
+        if z.ndim == 1 and z.size > 16 and jit.enabled():  # the simulator's points (the same arithmetic)
+            jit.compile_kernel(kernels.pedal_compensation, kernels.HELPERS)(
+                np.ascontiguousarray(z), np.ascontiguousarray(need), self._pedal_grid, self._friction_map, start, out)
+            return out
         scheduled = np.interp(z, self._pedal_grid, self._friction_map)
         short = need > scheduled * (1 + 1e-9) + 1e-6
-        out = np.zeros(z.shape)
         if short.any():
-            # invert on the strictly increasing part of the map (it is flat at zero below the jump-in)
-            start = int(np.searchsorted(self._friction_map, 0.0, side="right")) - 1
             pedal = np.interp(need[short], self._friction_map[start:], self._pedal_grid[start:])
             out[short] = np.maximum(pedal - z[short], 0.0)
         return out

@@ -146,3 +146,31 @@ def test_a_cycle_keeps_its_own_read_only_copy():
     with pytest.raises(ValueError):
         cyc.speed_mps[3] = 1.0
     assert cyc.grade() is cyc.grade() and not cyc.grade().flags.writeable
+
+
+@pytest.mark.parametrize("name", ["parallel", "parallel_basic"])
+def test_compiled_pedal_compensation_is_numpys(urban, name, monkeypatch):
+    """The parallel systems' extra pedal, compiled (np.interp's arithmetic, the bracket found without
+    bisection on the pedal grid) against numpy's np.interp: on random points, on the grid's own nodes
+    and beyond its ends; many points need the driver to press more."""
+    s = make_strategy(name, urban)
+    rng = np.random.default_rng(4)
+    z = np.concatenate([rng.uniform(0.0, 1.2, 300), s._pedal_grid[::97], [0.0, 2.0, 2.5]])
+    need = np.concatenate([rng.uniform(0.0, 1.3, z.size - 3) * z[:-3] * s.model.weight_n, [10.0, 3e4, 4e4]])
+    fast = s.pedal_compensation_g(z, need)
+    monkeypatch.setenv("BLENDOPT_NO_JIT", "1")
+    ref = s.pedal_compensation_g(z, need)
+    np.testing.assert_allclose(fast, ref, rtol=1e-13, atol=1e-15)
+    assert np.count_nonzero(ref) > 50
+
+
+def test_interp_kernels_are_np_interp():
+    """interp_uniform / interp_sorted give np.interp's numbers, nodes and ends included."""
+    from blendopt.strategies import kernels as sk
+
+    xp = np.linspace(0.0, 2.0, 401)
+    fp = np.cumsum(np.random.default_rng(1).uniform(0.0, 1.0, xp.size))
+    xs = np.concatenate([np.random.default_rng(2).uniform(-0.5, 2.5, 500), xp, [np.nextafter(2.0, 0.0)]])
+    np.testing.assert_array_equal([sk.interp_uniform(x, xp, fp) for x in xs], np.interp(xs, xp, fp))
+    inv = np.array([sk.interp_sorted(y, fp, xp, 7) for y in np.concatenate([fp, fp + 0.3])])
+    np.testing.assert_array_equal(inv, np.interp(np.concatenate([fp, fp + 0.3]), fp[7:], xp[7:]))
