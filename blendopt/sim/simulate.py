@@ -70,22 +70,37 @@ def _axle_power_w(pt, axle, force_n, v):
     drive unit, through the compiled :func:`blendopt.sim.kernels.unit_power` (the
     same formulas in the same order) when the kernels are compiled.
     """
-    units = pt.axle_units(axle)
-    if len(units) == 1 and kernels.jit_enabled():
-        unit = units[0]
-        key = (id(unit), pt.wheel_radius_m)
-        held = _UNIT_PARS.get(key)
-        if held is None or held[0] is not unit:
-            held = _UNIT_PARS[key] = (unit, kernels.unit_parameters(unit, pt.wheel_radius_m))
-        emap = unit.motor.efficiency
+    plan = _unit_plan(pt, axle)
+    if plan is not None and kernels.jit_enabled():
         out = np.empty(np.shape(force_n))
         kernels.compiled("unit_power")(np.ascontiguousarray(force_n, dtype=float), np.ascontiguousarray(v, dtype=float),
-                                     held[1], emap.speed_rpm, emap.torque_nm, emap.eta, out)
+                                       *plan, out)
         return out
     return ptm.axle_electrical_power_w(pt, axle, force_n, v)
 
 
-_UNIT_PARS: dict = {}  # id(drive unit), wheel radius -> (the unit, its unit_power parameters)
+def _unit_plan(pt, axle):
+    """(unit_power parameters, map speeds, torques, efficiencies) of an axle with one drive unit, else None."""
+    key = (id(pt), axle)
+    held = _UNIT_PARS.get(key)
+    if held is None or held[0] is not pt:
+        units = pt.axle_units(axle)
+        plan = None
+        if len(units) == 1:
+            unit = units[0]
+            emap = unit.motor.efficiency
+            plan = (kernels.unit_parameters(unit, pt.wheel_radius_m), emap.speed_rpm, emap.torque_nm, emap.eta)
+        held = _UNIT_PARS[key] = (pt, plan, bool(units))
+    return held[1]
+
+
+def _has_units(pt, axle) -> bool:
+    """Whether an axle has a motor (cached with :func:`_unit_plan`)."""
+    _unit_plan(pt, axle)
+    return _UNIT_PARS[(id(pt), axle)][2]
+
+
+_UNIT_PARS: dict = {}  # (id(powertrain), axle) -> (the powertrain, its unit_power plan or None, whether it has units)
 
 
 def _regen_dc_w(pt, front_n, rear_n, v):
@@ -93,7 +108,7 @@ def _regen_dc_w(pt, front_n, rear_n, v):
     out = None
     if pt is not None:
         for axle, force in (("front", front_n), ("rear", rear_n)):
-            if pt.axle_units(axle):
+            if _has_units(pt, axle):
                 p = _axle_power_w(pt, axle, -np.asarray(force, dtype=float), v)
                 out = p if out is None else out + p
     return np.zeros(np.shape(front_n)) if out is None else out

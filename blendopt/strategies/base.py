@@ -22,6 +22,7 @@ from blendopt.errors import BlendoptError
 from blendopt.params import FrictionBrakes
 from blendopt.physics.limits import DesignCapacity, RegenCapacity
 from blendopt.physics.vehicle import VehicleModel
+from blendopt.strategies import kernels as strategy_kernels
 from blendopt.strategies.kernels import grip_layer
 
 
@@ -311,12 +312,37 @@ class Strategy(ABC):
             point = OperatingPoint.of(decel, v, soc, mu, grade, rate, loads)
             demand = np.broadcast_to(demand, point.rate.shape).astype(float)
         cap_front, cap_rear = self.capacity(point.speed_mps, point.soc) if capacity is None else capacity
-        own = self._split(point, demand, np.asarray(cap_front, float), np.asarray(cap_rear, float))
+        cap_front, cap_rear = np.asarray(cap_front, float), np.asarray(cap_rear, float)
+        kernel = type(self).__dict__.get("split_kernel")  # the class's own (a subclass without one: numpy)
+        if (kernel is not None and loads is not None and demand.ndim == 1 and demand.size > 16
+                and cap_front.shape == shape and cap_rear.shape == shape and jit.enabled()):
+            # the simulator's points: the same split and ABS/EBD layer compiled (blendopt.strategies.kernels)
+            c = np.ascontiguousarray
+            own = np.empty((4, *shape))
+            demand = c(demand)
+            jit.compile_kernel(kernel, strategy_kernels.HELPERS)(
+                demand, c(point.rate), c(point.mu), loads.ideal_share, loads.front_load_n, loads.rear_load_n,
+                c(cap_front), c(cap_rear), self.split_kernel_parameters(), *own)
+            out, grip = np.empty((5, *shape)), np.empty(shape, dtype=bool)
+            jit.compile_kernel(grip_layer)(demand, loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n,
+                                           *own, *out[:4], grip, out[4])
+            return BrakeSplit(*out[:4], grip, out[4])
+        else:
+            own = self._split(point, demand, cap_front, cap_rear)
         return enforce_grip(self.model, own, demand, point.mu, point.speed_mps, point.grade_rad, loads)
 
     @abstractmethod
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
         """Split the tyre force ``demand_n`` [N] given the regen capacities per axle [N]."""
+
+    # A class may name a loop of blendopt.strategies.kernels that is its own ``_split`` on floats (the
+    # simulator's braking points use it when compiled; tests check it against ``_split``); only the class
+    # that sets it uses it, a subclass falls back to its numpy ``_split`` unless it sets its own.
+    split_kernel: ClassVar = None
+
+    def split_kernel_parameters(self) -> np.ndarray:
+        """The parameter vector of :attr:`split_kernel`."""
+        return np.zeros(1)
 
     def kb_friction(self, friction_n) -> tuple[np.ndarray, np.ndarray]:
         """Friction on the fixed hydraulic line (eq. 1.9)."""

@@ -12,6 +12,8 @@ braking points; tests check both agree (tests/unit/test_kernels_trace.py).
 
 from __future__ import annotations
 
+import math
+
 
 def grip_layer(demand, met, unmet, lim1, lim2, ff, fr, rf, rr, off, orr, orf, orrr, grip, unmet_out):
     """:func:`blendopt.strategies.base.enforce_grip` on 1-D arrays, the same formulas in the same order.
@@ -128,6 +130,117 @@ def pedal_compensation(z, need, grid, fmap, start, out):
             out[k] = 0.0
 
 
-HELPERS = {"_interp_at": _interp_at, "interp_uniform": interp_uniform, "interp_sorted": interp_sorted}
+# --------------------------------------------------------------------------------------------------
+# the heuristics' own splits (each strategy's ``_split``) at the simulator's braking points
+#
+# One signature: demand d [N], braking rate z = d/(m g) [-], grip mu [-], the points' ideal front share
+# [-] and axle loads F_z1, F_z2 [N] (braking_loads), the regen capacities [N], the strategy's parameter
+# vector, and the four output forces (friction front, rear, regen front, rear) [N].
 
-__all__ = ["HELPERS", "grip_layer", "interp_sorted", "interp_uniform", "pedal_compensation"]
+
+def _series_forces(j, d, target, cf, cr, ff, fr, rf, rr):
+    # SeriesIdeal._split from the target front force: regen first on each axle, friction makes up the rest
+    f1 = min(max(target, 0.0), d)
+    f2 = d - f1
+    r1 = min(max(cf, 0.0), f1)
+    r2 = min(max(cr, 0.0), f2)
+    ff[j], fr[j], rf[j], rr[j] = f1 - r1, f2 - r2, r1, r2
+
+
+def split_friction(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr):
+    """FrictionOnly: the demand on the K_b line. p: front share."""
+    share = p[0]
+    for j in range(d.shape[0]):
+        ff[j], fr[j], rf[j], rr[j] = d[j] * share, d[j] * (1.0 - share), 0.0, 0.0
+
+
+def _parallel_forces(j, d, regen, share, front_axle, ff, fr, rf, rr):
+    # ReferenceParallel._split: regen on its axle, the rest on the K_b line
+    rest = d - regen
+    ff[j], fr[j] = rest * share, rest * (1.0 - share)
+    if front_axle:
+        rf[j], rr[j] = regen, 0.0
+    else:
+        rf[j], rr[j] = 0.0, regen
+
+
+def _ramp(z, zero_at, hold_until):
+    return min(max((zero_at - z) / (zero_at - hold_until), 0.0), 1.0)
+
+
+def split_parallel(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr):
+    """ReferenceParallel. p: front share, regen on the front (1) or rear (0), friction gain [-], W [N],
+    regen alone below [g], ramped to zero from hold_until to zero_at [g], fade cap [N]."""
+    share, front_axle, gain, w, only_below, zero_at, hold_until, fade = (p[0], p[1] > 0.5, p[2], p[3], p[4], p[5],
+                                                                        p[6], p[7])
+    for j in range(d.shape[0]):
+        zj = z[j]
+        hydraulic = gain * w * max(zj - only_below, 0.0)
+        scheduled = max(min(d[j] - hydraulic, fade * _ramp(zj, zero_at, hold_until)), 0.0)
+        cap = cap_f[j] if front_axle else cap_r[j]
+        _parallel_forces(j, d[j], min(scheduled, max(cap, 0.0)), share, front_axle, ff, fr, rf, rr)
+
+
+def split_parallel_basic(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr):
+    """BasicParallel. p: front share, regen on the front (1) or rear (0), regen share [-], zero_at,
+    hold_until [g], fade cap [N]."""
+    share, front_axle, regen_share, zero_at, hold_until, fade = p[0], p[1] > 0.5, p[2], p[3], p[4], p[5]
+    for j in range(d.shape[0]):
+        scheduled = max(min(regen_share * d[j], fade * _ramp(z[j], zero_at, hold_until)), 0.0)
+        cap = cap_f[j] if front_axle else cap_r[j]
+        _parallel_forces(j, d[j], min(scheduled, max(cap, 0.0)), share, front_axle, ff, fr, rf, rr)
+
+
+def split_series_ideal(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr):
+    """SeriesIdeal: the ideal front share of the demand. p: unused."""
+    for j in range(d.shape[0]):
+        _series_forces(j, d[j], d[j] * ideal[j], cap_f[j], cap_r[j], ff, fr, rf, rr)
+
+
+def split_series_fwd(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr):
+    """SeriesFwd. p: driven axle (0: both, the ideal split; 1: front; 2: rear), threshold [g], blend band [g]."""
+    mode, thr, band = p[0], p[1], p[2]
+    for j in range(d.shape[0]):
+        target = d[j] * ideal[j]
+        if mode > 0.5:
+            zj = z[j]
+            if band <= 0:
+                w = 1.0 if zj <= thr * (1 + 1e-9) else 0.0
+            else:
+                w = min(max((thr + band - zj) / band, 0.0), 1.0)
+            alone = d[j] if mode < 1.5 else 0.0
+            target = w * alone + (1.0 - w) * target
+        _series_forces(j, d[j], target, cap_f[j], cap_r[j], ff, fr, rf, rr)
+
+
+def split_series_max_regen(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr):
+    """SeriesMaxRegen: the front force that recovers the most between the ideal and the R13H lines, within
+    grip. p: W [N], b, h, l [m], R13H k0, c0, c1, k_lo, k_hi."""
+    w, b, h, l, k0, c0, c1, klo, khi = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    z_hi = c0 + c1 * (khi - k0)
+    for j in range(d.shape[0]):
+        dj, zj, mj = d[j], z[j], mu[j]
+        ideal_f = dj * ideal[j]
+        n1 = w * (b + zj * h) / l
+        if zj <= z_hi:
+            k_allowed = max(k0 + (zj - c0) / c1, klo) * (1.0 - 1e-9)
+        else:
+            k_allowed = math.inf
+        stability = dj * n1 / w
+        hi = min(min(k_allowed * n1, mj * fz1[j]), dj)
+        lo = max(max(ideal_f, stability), dj - mj * fz2[j])
+        hi = max(hi, lo)
+        c_1 = max(cap_f[j], 0.0)
+        c_2 = max(cap_r[j], 0.0)
+        a = min(c_1, dj - c_2)
+        bb = max(c_1, dj - c_2)
+        target = min(max(min(max(ideal_f, a), bb), lo), hi)
+        _series_forces(j, dj, target, cap_f[j], cap_r[j], ff, fr, rf, rr)
+
+
+HELPERS = {"_interp_at": _interp_at, "interp_uniform": interp_uniform, "interp_sorted": interp_sorted,
+           "_series_forces": _series_forces, "_parallel_forces": _parallel_forces, "_ramp": _ramp}
+
+__all__ = ["HELPERS", "grip_layer", "interp_sorted", "interp_uniform", "pedal_compensation", "split_friction",
+           "split_parallel", "split_parallel_basic", "split_series_fwd", "split_series_ideal",
+           "split_series_max_regen"]

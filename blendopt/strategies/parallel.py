@@ -16,6 +16,11 @@ class FrictionOnly(Strategy):
     architecture = "friction"
     description = "friction only on the fixed K_b line"
 
+    split_kernel = kernels.split_friction
+
+    def split_kernel_parameters(self) -> np.ndarray:
+        return np.array([self.brakes.front_share], dtype=float)
+
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
         front, rear = self.kb_friction(demand_n)
         zero = np.zeros_like(demand_n)
@@ -83,6 +88,14 @@ class ReferenceParallel(Strategy):
             out[short] = np.maximum(pedal - z[short], 0.0)
         return out
 
+    split_kernel = kernels.split_parallel
+
+    def split_kernel_parameters(self) -> np.ndarray:
+        p = self.params
+        return np.array([self.brakes.front_share, float(self.regen_axle == "front"), p.friction_gain,
+                         self.model.weight_n, p.regen_only_below_g, p.regen_zero_at_g, p.regen_hold_until_g,
+                         p.fade_cap_n], dtype=float)
+
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
         # the pedal commands brake force: the blending map is read at the brakes' braking rate z = F/(m g)
         cap = cap_front_n if self.regen_axle == "front" else cap_rear_n
@@ -104,6 +117,13 @@ class BasicParallel(ReferenceParallel):
 
     name = "parallel_basic"
     description = "parallel without regen maximisation: fixed regen share, friction from the first g"
+
+    split_kernel = kernels.split_parallel_basic
+
+    def split_kernel_parameters(self) -> np.ndarray:
+        p = self.params
+        return np.array([self.brakes.front_share, float(self.regen_axle == "front"), p.regen_share,
+                         p.regen_zero_at_g, p.regen_hold_until_g, p.fade_cap_n], dtype=float)
 
     def scheduled_regen_n(self, decel_g, demand_n):
         """Regen [N]: a fixed share of the demand [N], capped and ramped out over the pedal rate [g]."""

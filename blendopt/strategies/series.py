@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from blendopt.physics import braking
+from blendopt.strategies import kernels
 from blendopt.strategies.base import BrakeSplit, OperatingPoint, Strategy
 
 
@@ -15,6 +16,8 @@ class SeriesIdeal(Strategy):
     name = "series_ideal"
     architecture = "series"
     description = "series on the ideal curve, regen first on the driven axle"
+
+    split_kernel = kernels.split_series_ideal
 
     def _target_front_n(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n):
         if point.loads is not None:
@@ -47,6 +50,12 @@ class SeriesFwd(SeriesIdeal):
         if params is None:
             raise ValueError("series_fwd needs [strategies.series_fwd] regen_only_below_g")
         self.params = params
+
+    split_kernel = kernels.split_series_fwd
+
+    def split_kernel_parameters(self) -> np.ndarray:
+        mode = 0.0 if len(self.driven_axles) != 1 else (1.0 if self.driven_axles[0] == "front" else 2.0)
+        return np.array([mode, self.params.regen_only_below_g, self.params.blend_band_g], dtype=float)
 
     def alone_weight(self, rate):
         """Weight [-] of 'driven axle alone' against the ideal split at a braking rate [g].
@@ -89,6 +98,14 @@ class SeriesMaxRegen(SeriesIdeal):
         super().__init__(*args, **kwargs)
         if self.regulation is None:
             raise ValueError("series_max_regen needs the problem's [regulation]")
+
+    split_kernel = kernels.split_series_max_regen
+
+    def split_kernel_parameters(self) -> np.ndarray:
+        m, reg = self.model, self.regulation
+        klo, khi = reg.min_rate_k_range
+        return np.array([m.weight_n, m.b_m, m.h_m, m.l_m, reg.min_rate_k_offset, reg.min_rate_intercept,
+                         reg.min_rate_slope, klo, khi], dtype=float)
 
     def front_bounds_n(self, point: OperatingPoint, demand_n):
         """(lowest, highest, ideal) admissible front force [N] at each point.

@@ -174,3 +174,46 @@ def test_interp_kernels_are_np_interp():
     np.testing.assert_array_equal([sk.interp_uniform(x, xp, fp) for x in xs], np.interp(xs, xp, fp))
     inv = np.array([sk.interp_sorted(y, fp, xp, 7) for y in np.concatenate([fp, fp + 0.3])])
     np.testing.assert_array_equal(inv, np.interp(np.concatenate([fp, fp + 0.3]), fp[7:], xp[7:]))
+
+
+@pytest.mark.parametrize("problem_name", ["urban_fwd", "urban_awd"])
+def test_compiled_heuristic_splits_are_their_numpy_splits(problem_name, monkeypatch):
+    """Each heuristic with a compiled split (friction, parallel, parallel_basic, series_ideal, series_fwd,
+    series_max_regen) against its numpy ``_split`` through ``split_force`` at 600 random points: demand
+    0-1.1 g, speed, grade, grip 0.3-1.2 and capacities from none to more than the demand, on both the
+    front-driven and the all-wheel-drive car. And a subclass that does not name its own kernel uses numpy."""
+    problem = load_problem(problem_name)
+    rng = np.random.default_rng(11)
+    n = 600
+    for name in ("friction", "parallel", "parallel_basic", "series_ideal", "series_fwd", "series_max_regen"):
+        s = make_strategy(name, problem)
+        assert type(s).__dict__.get("split_kernel") is not None, name
+        w = s.model.weight_n
+        d = rng.uniform(0.0, 1.1, n) * w
+        v = rng.uniform(0.0, 45.0, n)
+        grade = rng.uniform(-0.06, 0.06, n)
+        mu = rng.uniform(0.3, 1.2, n)
+        caps = (rng.uniform(-100.0, 6000.0, n) * (rng.uniform(size=n) > 0.1),
+                rng.uniform(-100.0, 6000.0, n) * (rng.uniform(size=n) > 0.1))
+        loads = braking_loads(s.model, d, mu, v, grade)
+        fast = s.split_force(d, v, 0.6, mu, grade, capacity=caps, loads=loads)
+        monkeypatch.setenv("BLENDOPT_NO_JIT", "1")
+        ref = s.split_force(d, v, 0.6, mu, grade, capacity=caps, loads=loads)
+        monkeypatch.delenv("BLENDOPT_NO_JIT")
+        for f in ("friction_front_n", "friction_rear_n", "regen_front_n", "regen_rear_n", "unmet_n"):
+            np.testing.assert_allclose(getattr(fast, f), getattr(ref, f), rtol=1e-12, atol=1e-9,
+                                       err_msg=f"{name} {f}")
+        np.testing.assert_array_equal(fast.grip_limited, ref.grip_limited)
+        if name != "friction":
+            assert np.sum(ref.regen_n) > 0.05 * np.sum(d), name  # regen was split, not only friction
+
+    class Tweaked(type(make_strategy("series_ideal", problem))):
+        def _target_front_n(self, point, demand_n, cap_front_n, cap_rear_n):
+            return 0.5 * demand_n
+
+    t = Tweaked(s.model, s.brakes, driven_axles=s.driven_axles)
+    d = np.full(40, 3000.0)
+    v = np.full(40, 20.0)
+    out = t.split_force(d, v, 0.6, 1.0, np.zeros(40), capacity=(np.zeros(40), np.zeros(40)),
+                        loads=braking_loads(t.model, d, 1.0, v, 0.0))
+    np.testing.assert_allclose(out.friction_front_n, 1500.0)  # its own _split, not the parent's kernel
