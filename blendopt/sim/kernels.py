@@ -346,6 +346,17 @@ def _axis_index(axis, x):
     return i
 
 
+def _axis_walk(axis, x, i):
+    # _axis_index(axis, x), walked from cell i: the cell [axis[i], axis[i + 1]) holding x, the first or the
+    # last cell beyond the ends (x is clamped to the axis: then its end node's cell)
+    n = axis.shape[0]
+    while i > 0 and axis[i] > x:
+        i -= 1
+    while i < n - 2 and axis[i + 1] <= x:
+        i += 1
+    return i
+
+
 def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):
     """DC power [W] of one drive unit for signed tyre forces [N] at vehicle speeds [m/s] (fills ``out``).
 
@@ -372,6 +383,7 @@ def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):
     to_radps = 2.0 * math.pi / 60.0
     s0, s1 = speed_axis[0], speed_axis[speed_axis.shape[0] - 1]
     t0, t1 = torque_axis[0], torque_axis[torque_axis.shape[0] - 1]
+    i = j = 0  # map cells, walked from the last point's (a trace's points are mostly close)
     for k in range(force.shape[0]):
         f = force[k]
         n_rpm = speed[k] / r * gear * to_rpm
@@ -384,8 +396,8 @@ def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):
         x = abs(n_rpm)
         x = min(max(x, s0), s1)
         y = min(max(torque, t0), t1)
-        i = _axis_index(speed_axis, x)
-        j = _axis_index(torque_axis, y)
+        i = _axis_walk(speed_axis, x, i)
+        j = _axis_walk(torque_axis, y, j)
         wi = (x - speed_axis[i]) / (speed_axis[i + 1] - speed_axis[i])
         wj = (y - torque_axis[j]) / (torque_axis[j + 1] - torque_axis[j])
         e = ((1 - wi) * ((1 - wj) * eta[i, j] + wj * eta[i, j + 1])
@@ -599,7 +611,7 @@ def kernel(name: str):
 
 
 HELPERS = {"_ocv": _ocv, "_charge_limit": _charge_limit, "_discharge_limit": _discharge_limit, "_current": _current,
-           "_lap_accel": _lap_accel, "_axis_index": _axis_index, **motion_kernels.HELPERS}
+           "_lap_accel": _lap_accel, "_axis_index": _axis_index, "_axis_walk": _axis_walk, **motion_kernels.HELPERS}
 
 
 def compiled(name: str):

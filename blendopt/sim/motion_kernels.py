@@ -48,6 +48,51 @@ def traction_parameters(unit, wheel_radius_m: float) -> np.ndarray:
                      m.peak_torque_nm, m.peak_power_w, m.max_speed_rpm], dtype=float)
 
 
+def regen_parameters(unit, wheel_radius_m: float) -> np.ndarray:
+    """Regen envelope of a drive unit for :func:`regen_limits` (zeros: no unit on the axle).
+
+    present [-], wheel radius [m], motor count, gear ratio, transmission efficiency [-], regen peak torque
+    [N m] (capped to the map's measured range when its ``beyond`` is ``cap``), regen peak power [W], speed
+    limit, fade start and cut-off speeds [rpm].
+    """
+    if unit is None:
+        return np.zeros(10)
+    m = unit.motor
+    peak = m.regen_peak_torque_nm
+    if m.efficiency.beyond == "cap":  # as powertrain.max_regen_torque_nm
+        peak = min(peak, -m.efficiency.measured_torque_nm[0])
+    return np.array([1.0, wheel_radius_m, unit.count, unit.gear_ratio, unit.transmission_efficiency, peak,
+                     m.regen_peak_power_w, m.max_speed_rpm, m.regen_fade_start_rpm, m.regen_cutoff_rpm], dtype=float)
+
+
+def _regen_limit(v, u):
+    # powertrain.unit_regen_force_limit_n of one unit (0 without one): torque envelope, low-speed fade, gear
+    if u[0] == 0.0:
+        return 0.0
+    r, count, gear, eta_t = u[1], u[2], u[3], u[4]
+    n = v / r * gear * (60.0 / (2.0 * math.pi))
+    n = abs(n)
+    omega = max(n, 1e-9) * (2.0 * math.pi / 60.0)
+    t = min(u[5], u[6] / omega)
+    if not n < u[7]:
+        t = 0.0
+    width = u[8] - u[9]
+    if width <= 0:
+        fade = 1.0 if n > u[9] else 0.0
+    else:
+        fade = min(max((n - u[9]) / width, 0.0), 1.0)
+    t = t * fade
+    return count * t * gear / (eta_t * r)
+
+
+def regen_limits(vb, unit_f, unit_r, cap_f, cap_r):
+    """Motor-limited regen tyre force of each axle [N] at speeds ``vb`` [m/s] (fills ``cap_f``, ``cap_r``):
+    :meth:`blendopt.physics.limits.RegenLimits.motor_limits_n` for axles of at most one unit each."""
+    for j in range(vb.shape[0]):
+        cap_f[j] = _regen_limit(vb[j], unit_f)
+        cap_r[j] = _regen_limit(vb[j], unit_r)
+
+
 def _road_load(v, ca, sa, p):
     # VehicleModel.road_load_terms: drag + rolling (f0 + K V^2)(W cos a + C_z q) + W sin a, rolling off at standstill
     v2 = v * v
@@ -106,7 +151,10 @@ def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, demand,
         vmk = 0.5 * (v[k + 1] + v[k])
         ak = (v[k + 1] - v[k]) / d_t
         gmk = 0.5 * (g[k + 1] + g[k])
-        rl = _road_load(vmk, math.cos(gmk), math.sin(gmk), p)
+        if gmk == 0.0:  # a flat road: cos 0 = 1 and sin 0 = 0 exactly, without the library calls
+            rl = _road_load(vmk, 1.0, 0.0, p)
+        else:
+            rl = _road_load(vmk, math.cos(gmk), math.sin(gmk), p)
         f = 0.0 if (v[k + 1] == 0.0 and v[k] == 0.0) else m * ak + rl
         dt[k], vm[k], acc[k], gm[k], force[k], road[k] = d_t, vmk, ak, gmk, f, rl
         b = f < 0.0
@@ -138,7 +186,10 @@ def braking_point_loads(db, vb, gb, road_b, mu, p, cos_b, sin_b, decel, fz1, fz2
     mhl = m * h / l
     for j in range(db.shape[0]):
         dem, v, rl = db[j], vb[j], road_b[j]
-        ca, sa = math.cos(gb[j]), math.sin(gb[j])
+        if gb[j] == 0.0:
+            ca, sa = 1.0, 0.0
+        else:
+            ca, sa = math.cos(gb[j]), math.sin(gb[j])
         cos_b[j], sin_b[j] = ca, sa
         d = (dem + rl) / m
         f1, f2 = _axle_loads(d, v, ca, sa, p)
@@ -157,7 +208,9 @@ def braking_point_loads(db, vb, gb, road_b, mu, p, cos_b, sin_b, decel, fz1, fz2
         grip2[j] = max(mu * f2, 0.0)
 
 
-HELPERS = {"_road_load": _road_load, "_axle_loads": _axle_loads, "_traction_limit": _traction_limit}
-KERNELS = {"motion_intervals": motion_intervals, "braking_point_loads": braking_point_loads}
+HELPERS = {"_road_load": _road_load, "_axle_loads": _axle_loads, "_traction_limit": _traction_limit,
+           "_regen_limit": _regen_limit}
+KERNELS = {"motion_intervals": motion_intervals, "braking_point_loads": braking_point_loads, "regen_limits": regen_limits}
 
-__all__ = ["braking_point_loads", "motion_intervals", "traction_parameters", "vehicle_parameters"]
+__all__ = ["braking_point_loads", "motion_intervals", "regen_limits", "regen_parameters", "traction_parameters",
+           "vehicle_parameters"]

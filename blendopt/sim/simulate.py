@@ -209,8 +209,17 @@ class _Motion:
         hit = self._capacity.get(key)
         if hit is None:
             if limits:
-                motor_cap = cap.motor_limits_n(self.vb)
-                p_cap = -_regen_dc_w(cap.powertrain, motor_cap[0], motor_cap[1], self.vb) if cap.battery is not None else None
+                pt = cap.powertrain
+                units = (pt.axle_units("front"), pt.axle_units("rear"))
+                if type(cap) is RegenLimits and all(len(u) <= 1 for u in units) and kernels.jit_enabled():
+                    # RegenLimits.motor_limits_n compiled (blendopt.sim.motion_kernels.regen_limits)
+                    motor_cap = (np.empty(self.vb.shape), np.empty(self.vb.shape))
+                    kernels.compiled("regen_limits")(
+                        self.vb, *(motion_kernels.regen_parameters(u[0] if u else None, pt.wheel_radius_m)
+                                   for u in units), *motor_cap)
+                else:
+                    motor_cap = cap.motor_limits_n(self.vb)
+                p_cap = -_regen_dc_w(pt, motor_cap[0], motor_cap[1], self.vb) if cap.battery is not None else None
             else:
                 motor_cap = cap(self.vb, np.full(self.vb.shape, soc0))
                 p_cap = None

@@ -217,3 +217,24 @@ def test_compiled_heuristic_splits_are_their_numpy_splits(problem_name, monkeypa
     out = t.split_force(d, v, 0.6, 1.0, np.zeros(40), capacity=(np.zeros(40), np.zeros(40)),
                         loads=braking_loads(t.model, d, 1.0, v, 0.0))
     np.testing.assert_allclose(out.friction_front_n, 1500.0)  # its own _split, not the parent's kernel
+
+
+@pytest.mark.parametrize("name", ["urban_fwd", "urban_awd", "sc19"])
+def test_compiled_regen_limits_are_the_motor_envelopes(name):
+    """The motors' regen force limit per axle (torque-speed envelope, low-speed fade, gear, the map's
+    measured range) compiled against RegenLimits.motor_limits_n from standstill past the speed limit."""
+    from blendopt.physics.limits import RegenLimits
+    from blendopt.sim import motion_kernels
+
+    problem = load_problem(name)
+    pt = problem.powertrain
+    cap = RegenLimits(pt, problem.battery)
+    v = np.concatenate([np.linspace(0.0, 80.0, 4001), [1e-6, 0.3, 1.0]])
+    want = cap.motor_limits_n(v)
+    got = (np.empty(v.size), np.empty(v.size))
+    units = [pt.axle_units(a) for a in ("front", "rear")]
+    kernels.compiled("regen_limits")(v, *(motion_kernels.regen_parameters(u[0] if u else None, pt.wheel_radius_m)
+                                          for u in units), *got)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-13, atol=1e-12)
+    assert np.ptp(want[0] + want[1]) > 100.0  # the envelope varies over the range (fade, power limit)
