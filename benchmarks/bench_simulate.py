@@ -20,7 +20,12 @@ In one run, medians of interleaved repeats:
   directory after a warm-up run) and without it (``cli_braking_wall_no_bytecode_cache_s``: every module
   compiled from source, as under PYTHONDONTWRITEBYTECODE=1), and peak memory;
 - the load average while it ran (``load_average_1_5_15``): wall times on a busy machine are not comparable,
-  so ``cpu_time_s`` gives the same runs' median CPU time (process time; user + system for the CLI).
+  so ``cpu_time_s`` gives the same runs' median CPU time (process time; user + system for the CLI);
+- ``calibration_s``: a fixed numpy + Python workload timed at the start and at the end of the run. The
+  shared machine this was written on runs at two speeds some minutes apart (the same workload taking
+  1x or about 1.6x); a run whose calibration is high is a run in the slow state, for every key;
+- ``backward_wltc_min_s`` / ``backward_wltc_all_min_s``: the fastest of the same repeats (less sensitive
+  to the machine's state than the median).
 
 Run: python benchmarks/bench_simulate.py [--quick]
 """
@@ -50,6 +55,27 @@ HERE = Path(__file__).resolve().parent
 
 
 CPU: dict = {}  # label -> median CPU time [s] of the same runs (less sensitive to a busy machine than wall time)
+MIN: dict = {}  # "last": the fastest repeat of the last timed() call
+
+
+def calibration(repeats: int = 15) -> float:
+    """Median time [s] of a fixed workload (small numpy operations and a Python loop): the machine's speed."""
+    x = np.linspace(0.0, 1.0, 1800)
+
+    def work():
+        acc = 0.0
+        for _ in range(200):
+            acc += float(np.sum(np.minimum(x * 1.5, 0.7)))
+        for i in range(20000):
+            acc += i * 0.5
+        return acc
+
+    samples = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        work()
+        samples.append(time.perf_counter() - t)
+    return statistics.median(samples)
 
 
 def timed(fn, repeats, cold: bool = False, label: str | None = None):
@@ -70,6 +96,7 @@ def timed(fn, repeats, cold: bool = False, label: str | None = None):
         cpu.append(time.process_time() - c)
     if label:
         CPU[label] = statistics.median(cpu)
+    MIN["last"] = min(samples)
     return statistics.median(samples), out
 
 
@@ -218,6 +245,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run, noisier numbers)")
     args = ap.parse_args()
     reps = 5 if args.quick else 25
+    calibration_start = calibration()
     problem = load_problem("urban_fwd")
     wltc = get_cycle("wltc3b")
     result: dict = {"benchmark": "simulate", "cycle": "wltc3b", "intervals": int(wltc.time_s.size - 1),
@@ -236,11 +264,13 @@ def main() -> None:
             samples[n].append(time.perf_counter() - t)
             cpu[n].append(time.process_time() - c)
     result["backward_wltc_s"] = {n: statistics.median(s) for n, s in samples.items()}
+    result["backward_wltc_min_s"] = {n: min(s) for n, s in samples.items()}
     CPU["backward_wltc_s"] = {n: statistics.median(s) for n, s in cpu.items()}
     result["backward_wltc_cold_s"], _ = timed(lambda: simulate(problem, strategies["series_max_regen"], wltc),
                                               reps, cold=True, label="backward_wltc_cold_s")
     result["backward_wltc_all_s"], _ = timed(lambda: [simulate(problem, strategies[n], wltc) for n in names], reps,
                                              cold=True, label="backward_wltc_all_s")
+    result["backward_wltc_all_min_s"] = MIN["last"]
     result["forward_wltc_10hz_s"], _ = timed(lambda: simulate(problem, "series_max_regen", wltc, "forward"),
                                              max(5, reps // 3), cold=True, label="forward_wltc_10hz_s")
     s1 = dataclasses.replace(problem.simulation, forward_step_s=1.0)
@@ -261,6 +291,7 @@ def main() -> None:
     result["cli_braking_wall_no_bytecode_cache_s"] = cli_wall(3 if args.quick else 7, bytecode_cache=False)
     result["peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     result["load_average_1_5_15"] = [round(x, 2) for x in os.getloadavg()]
+    result["calibration_s"] = {"start": calibration_start, "end": calibration()}
     result["cpu_time_s"] = CPU  # the same runs' CPU time, for a machine shared with other work
     if "fastsim_wltc_s" in CPU:
         result["cpu_speedup_backward_vs_fastsim_wltc"] = CPU["fastsim_wltc_s"] / CPU["blendopt_zoe_wltc_backward_s"]

@@ -593,9 +593,70 @@ def braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, s
         flags[2, k] = stability
 
 
+# --------------------------------------------------------------------------------------------------
+# a backward run after the strategy's split, in one call (blendopt.sim.simulate.evaluate_motion's common path)
+
+
+def _regen_power(rfb, rrb, vb, has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r, out):
+    # _regen_dc_w: each axle with a unit adds its DC power at the negated (regen) tyre force
+    nb = vb.shape[0]
+    neg = np.empty(nb)
+    part = np.empty(nb)
+    for j in range(nb):
+        out[j] = 0.0
+    first = True
+    if has_f:
+        for j in range(nb):
+            neg[j] = -rfb[j]
+        unit_power(neg, vb, unit_f, sp_f, tq_f, eta_f, part)
+        for j in range(nb):
+            out[j] = part[j]
+        first = False
+    if has_r:
+        for j in range(nb):
+            neg[j] = -rrb[j]
+        unit_power(neg, vb, unit_r, sp_r, tq_r, eta_r, part)
+        for j in range(nb):
+            out[j] = part[j] if first else out[j] + part[j]
+
+
+def backward_run(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, vb, road_b, cos_b, sin_b, flag_pars,
+                 has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r,
+                 p_cap_b, capped, p_trac, aux, dt, soc0, soc_grid, ocv_grid, bpars, delivered_in, empty_soc,
+                 unmet_motor, wheel_force, traction, vm, v, pedal, mass,
+                 p_regen_b, p_base, p_regen, p_cap, has_cap, soc, p_batt, limited, current, volt,
+                 p_motor, battery_power, delivered, empty, ff, fr, rf, rr, unmet, flags, unmet_tr, sums, counts):
+    """The regen DC power at the braking points, the battery inputs and recursion, then (when no interval is
+    battery-bound) the trace's battery outputs, its braking forces and flags and its KPI sums: the chain of
+    :func:`battery_inputs`, :func:`battery_recursion`, :func:`battery_outputs`, :func:`braking_trace` and
+    :func:`trace_sums`, whose reference paths the simulator keeps. Returns the recursion's result: -1 when
+    every output is written, else the first battery-bound interval (only the inputs, and the recursion up to
+    it, are written; the caller re-splits and finishes).
+    """
+    _regen_power(rfb, rrb, vb, has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r, p_regen_b)
+    battery_inputs(idx, p_regen_b, p_cap_b, capped, p_trac, aux, p_base, p_regen, p_cap, has_cap)
+    k = battery_recursion(0, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, bpars, soc, p_batt,
+                          limited, current, volt)
+    if k >= 0:
+        return k
+    battery_outputs(limited, p_batt, current, volt, soc, p_trac, p_regen, aux, delivered_in, empty_soc, p_motor,
+                    battery_power, delivered, empty)
+    n = p_trac.shape[0]
+    for i in range(n):
+        ff[i] = fr[i] = rf[i] = rr[i] = unmet[i] = 0.0
+        flags[0, i] = flags[1, i] = flags[2, i] = False
+        unmet_tr[i] = unmet_motor[i] or limited[i]
+    braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, sin_b, flag_pars, ff, fr, rf, rr,
+                  unmet, flags)
+    trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unmet, battery_power, pedal, flags[0],
+               flags[1], flags[2], unmet_tr, empty, mass, sums, counts)
+    return -1
+
+
 REFERENCE = {"battery_recursion": battery_recursion, "driver_loop": driver_loop, "lap_pass": lap_pass,
              "unit_power": unit_power, "trace_sums": trace_sums,
-             "braking_trace": braking_trace, "battery_inputs": battery_inputs, "battery_outputs": battery_outputs, **motion_kernels.KERNELS}
+             "braking_trace": braking_trace, "battery_inputs": battery_inputs, "battery_outputs": battery_outputs,
+             "backward_run": backward_run, **motion_kernels.KERNELS}
 
 
 def jit_enabled() -> bool:
@@ -612,6 +673,10 @@ def kernel(name: str):
 
 HELPERS = {"_ocv": _ocv, "_charge_limit": _charge_limit, "_discharge_limit": _discharge_limit, "_current": _current,
            "_lap_accel": _lap_accel, "_axis_index": _axis_index, "_axis_walk": _axis_walk, **motion_kernels.HELPERS}
+# the chain backward_run calls (after the helpers above, which they call)
+HELPERS.update({"unit_power": unit_power, "battery_inputs": battery_inputs, "battery_recursion": battery_recursion,
+                "battery_outputs": battery_outputs, "braking_trace": braking_trace, "trace_sums": trace_sums,
+                "_regen_power": _regen_power})
 
 
 def compiled(name: str):
@@ -629,5 +694,5 @@ def pack_parameters(battery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return b.ocv.soc.astype(float), (b.ocv.ocv_v * b.cells_series).astype(float), pars
 
 
-__all__ = ["battery_inputs", "battery_outputs", "battery_recursion", "braking_trace", "braking_trace_parameters", "compiled", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters", "trace_sums",
+__all__ = ["backward_run", "battery_inputs", "battery_outputs", "battery_recursion", "braking_trace", "braking_trace_parameters", "compiled", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters", "trace_sums",
            "unit_parameters", "unit_power"]

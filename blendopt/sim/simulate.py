@@ -347,7 +347,7 @@ def _braking_trace(problem, strategy: Strategy, m: _Motion, forces, unmet_b, gri
 
 
 def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, settings: SimulationParams,
-                    reference_speed_mps=None, lateral_mps2=None) -> Trace:
+                    reference_speed_mps=None, lateral_mps2=None, sums_out: list | None = None) -> Trace:
     """Forces, powers, battery and flags for a given speed trace (both modes end here).
 
     The brakes get the force the motion needs, F = -(m a + road loads) where that
@@ -360,6 +360,8 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     discharge at all below the window's bottom), so SoC stays inside its window.
     ``lateral_mps2`` (per sample, a lap simulation's) reaches strategies that take
     the friction ellipse into account (``corner_aware``, the SC19's ``optimal``).
+    ``sums_out`` (a list) receives the trace's KPI sums when the compiled chain computed them on the way
+    (:func:`kpis` takes them instead of summing the trace again).
     """
     model = strategy.model
     mu = settings.road_grip
@@ -382,7 +384,6 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     split0 = strategy.split_force(db, vb, settings.initial_soc, mu, gb, capacity=motor_cap, loads=m.loads, **corner)
     forces0 = [np.asarray(x, dtype=float) for x in (split0.friction_front_n, split0.friction_rear_n,
                                                      split0.regen_front_n, split0.regen_rear_n)]
-    p_regen0 = _regen_dc_w(pt, forces0[2], forces0[3], vb)
     grip0 = np.asarray(split0.grip_limited, dtype=bool)
     unmet0 = np.asarray(split0.unmet_n, dtype=float)
 
@@ -392,7 +393,57 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     grip_b, unmet_b = grip0, unmet0
     limited = np.zeros(n, dtype=bool)
     jit = kernels.jit_enabled()
-    if battery is not None and jit:
+    plans = None
+    if jit and battery is not None and pt is not None:
+        plans = tuple(_unit_plan(pt, a) for a in ("front", "rear"))
+        if any(plan is None and _has_units(pt, a) for plan, a in zip(plans, ("front", "rear"), strict=True)):
+            plans = None  # an axle with several units: its power through numpy
+    fused_k = None
+    if plans is not None:
+        # the common path: everything after the split in one compiled call (blendopt.sim.kernels.backward_run)
+        pedal = np.zeros(n)
+        if hasattr(strategy, "pedal_compensation_g"):
+            pedal[idx] = strategy.pedal_compensation_g(db / model.weight_n, forces0[0] + forces0[1])
+        soc_grid, ocv_grid, pars = m.pack(battery)
+        nb = idx.size
+        p_regen0 = np.empty(nb)
+        p_base, p_regen, p_cap, p_batt, current, volt = (np.empty(n) for _ in range(6))
+        has_cap = np.empty(n, dtype=bool)
+        soc = np.empty(n + 1)
+        p_motor, battery_power, delivered = np.empty(n), np.empty(n), np.empty(n)
+        empty, unmet_tr = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+        ff, fr, rf, rr, unmet_braking = (np.empty(n) for _ in range(5))
+        flags = np.empty((3, n), dtype=bool)
+        sums, counts = np.empty(kernels.N_SUMS), np.empty(4, dtype=np.int64)
+        dummy = (np.zeros(4), np.zeros(2), np.zeros(2), np.zeros((2, 2)))
+        (plan_f, plan_r), c = plans, np.ascontiguousarray
+        fused_k = kernels.compiled("backward_run")(
+            idx, *(c(f) for f in forces0), c(unmet0), c(grip0), vb, m.loads.road_n, m.cos_gb, m.sin_gb,
+            m.flag_parameters(model, problem.regulation, getattr(strategy, "stability_range_g", None)),
+            plan_f is not None, *(plan_f or dummy), plan_r is not None, *(plan_r or dummy),
+            p_cap0 if battery_limited_capacity else p_regen0, battery_limited_capacity, p_trac, float(aux), dt,
+            float(soc0), soc_grid, ocv_grid, pars, m.delivered, float(battery.discharge_min_soc), unmet_motor, force,
+            traction, vm, v, pedal, float(model.mass_kg),
+            p_regen0, p_base, p_regen, p_cap, has_cap, soc, p_batt, limited, current, volt,
+            p_motor, battery_power, delivered, empty, ff, fr, rf, rr, unmet_braking, flags, unmet_tr, sums, counts)
+        if fused_k < 0:
+            if sums_out is not None:
+                sums_out.append((sums.tolist(), counts.tolist()))
+            return Trace(
+                time_s=t, speed_mps=v, dt_s=dt, v_mid_mps=vm, accel_mps2=a, wheel_force_n=force,
+                decel_demand_g=m.decel_g, friction_front_n=ff, friction_rear_n=fr, regen_front_n=rf,
+                regen_rear_n=rr, traction_n=traction, motor_dc_power_w=p_motor, battery_power_w=battery_power,
+                current_a=current, voltage_v=volt, soc=soc, grip_flag=flags[0], ece_flag=flags[1],
+                stability_flag=flags[2], pedal_compensation_g=pedal, unmet_traction=unmet_tr, grade_rad=gm,
+                unmet_braking_n=unmet_braking, battery_limited=limited, battery_empty=empty,
+                traction_delivered_n=delivered, mass_kg=model.mass_kg, reference_speed_mps=reference_speed_mps,
+            )
+        # a battery-bound interval: the inputs and the recursion up to it are written; re-split from there
+    else:
+        p_regen0 = _regen_dc_w(pt, forces0[2], forces0[3], vb)
+    if fused_k is not None:
+        pass  # its inputs are written
+    elif battery is not None and jit:
         p_base, p_regen, p_cap = np.empty(n), np.empty(n), np.empty(n)
         has_cap = np.empty(n, dtype=bool)
         kernels.compiled("battery_inputs")(idx, p_regen0, p_cap0 if battery_limited_capacity else p_regen0,
@@ -418,10 +469,11 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
                 p_cap[idx] = p_cap0
                 has_cap[idx] = True
         soc_grid, ocv_grid, pars = m.pack(battery)
-        soc = np.empty(n + 1)
-        p_batt = np.empty(n)
-        current = np.empty(n)
-        volt = np.empty(n)
+        if fused_k is None:
+            soc = np.empty(n + 1)
+            p_batt = np.empty(n)
+            current = np.empty(n)
+            volt = np.empty(n)
         run = kernels.kernel("battery_recursion")
 
         def resplit(j, s):
@@ -440,7 +492,11 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         pos = None
         k, s0, single = 0, soc0, 0
         while True:
-            k = run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited, current, volt)
+            if fused_k is None:
+                k = run(k, s0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars, soc, p_batt, limited,
+                        current, volt)
+            else:  # the compiled chain ran the recursion up to its first battery-bound interval
+                k, fused_k = fused_k, None
             if k < 0:
                 break
             s0 = float(soc[k])
@@ -626,13 +682,14 @@ def _trace_sums(trace: Trace):
     return out.tolist(), counts.tolist()
 
 
-def kpis(trace: Trace, cycle_name: str) -> Kpis:
+def kpis(trace: Trace, cycle_name: str, sums=None) -> Kpis:
     """Thesis KPIs (eqs. 4.1-4.2, Table 4.1) and the simulator's own checks of a trace.
 
     Energies are sums of F v dt (or U I dt) over the intervals, events the rising
     edges of each flag, all in one pass (:func:`blendopt.sim.kernels.trace_sums`).
+    ``sums``: those sums of this trace when already computed (``evaluate_motion(sums_out=)``).
     """
-    sums, counts = _trace_sums(trace)
+    sums, counts = _trace_sums(trace) if sums is None else sums
     (braking, traction, fric_front, fric_rear, regen_front, regen_rear, unmet_traction_kwh,
      unmet_braking_kwh, regen_batt, batt_out) = (x / J_PER_KWH for x in sums[:10])
     distance_km = sums[10] / 1000.0
@@ -719,8 +776,11 @@ def simulate(problem, strategy: str | Strategy, cycle: str | Cycle, mode: str = 
     if isinstance(strategy, str):
         strategy = make_strategy(strategy, problem)
     if mode == "backward":
+        sums: list = []
         trace = evaluate_motion(problem, strategy, cycle.time_s, cycle.speed_mps, cycle.grade(), settings,
-                                lateral_mps2=cycle.lateral_accel_mps2)
+                                lateral_mps2=cycle.lateral_accel_mps2, sums_out=sums)
+        return SimResult(strategy=strategy.name, cycle=cycle.name, mode=mode, trace=trace,
+                         kpis=kpis(trace, cycle.name, sums[0] if sums else None))
     else:
         t, v, vref, trace = forward_motion(problem, strategy, cycle, settings)
         if trace is None:

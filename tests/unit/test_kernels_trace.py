@@ -123,8 +123,17 @@ def test_every_strategy_gives_the_same_kpis_compiled_or_not(urban, monkeypatch, 
     settings = dataclasses.replace(urban.simulation, road_grip=mu,
                                    initial_soc=urban.simulation.initial_soc if soc0 is None else soc0)
     events = 0
+    resumed = []  # the compiled chain stopped at a battery-bound interval and the re-split loop took over
+    real = kernels.kernel
+
+    def spy(kernel_name):
+        resumed.append(kernel_name)
+        return real(kernel_name)
+
     for name in strategy_names(urban):
+        monkeypatch.setattr(kernels, "kernel", spy)
         fast = _kpis(simulate(urban, name, cycle, settings=settings))
+        monkeypatch.setattr(kernels, "kernel", real)
         monkeypatch.setenv("BLENDOPT_NO_JIT", "1")
         ref = _kpis(simulate(urban, name, cycle, settings=settings))
         monkeypatch.delenv("BLENDOPT_NO_JIT")
@@ -133,6 +142,7 @@ def test_every_strategy_gives_the_same_kpis_compiled_or_not(urban, monkeypatch, 
         events += ref["grip"] + ref["ece"] + ref["stability"]
     if mu < 1.0:
         assert events > 0  # the flags' branches were compared, not only their off state
+    assert ("battery_recursion" in resumed) == (soc0 is not None)  # the taper: re-splits, compiled and not
 
 
 def test_a_cycle_keeps_its_own_read_only_copy():
