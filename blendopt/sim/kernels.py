@@ -1,198 +1,51 @@
-"""The simulator's loops, compiled with numba, with pure-Python references.
+"""The simulator's compiled loops (numba): where they live, and the one registry that compiles them.
 
-- :func:`battery_recursion`: the battery as a causal recursion over the
-  intervals (the SoC before an interval sets its charge and discharge limits).
-- :func:`driver_loop`: forward mode's PI driver and point mass.
-- :func:`lap_pass`: a forward or backward pass of the lap simulation (issue 12).
-- :func:`unit_power`: a drive unit's DC power through its efficiency map.
-- :func:`braking_trace`: a backward run's braking points onto its trace, with the
-  grip, R13H and stability flags.
-- :func:`trace_sums`: the sums a trace's KPIs need, in one pass.
-- :mod:`blendopt.sim.motion_kernels`: a speed trace's strategy-independent preparation.
+- :mod:`blendopt.sim.battery_kernels`: the battery as a causal recursion over the intervals (the SoC
+  before an interval sets its charge and discharge limits), its inputs and outputs;
+- :mod:`blendopt.sim.trace_kernels`: a drive unit's DC power through its map, the braking points onto
+  the trace with their grip / R13H / stability flags, the KPI sums, and the chain of all of these
+  after a strategy's split (:func:`backward_run`);
+- :mod:`blendopt.sim.motion_kernels`: a speed trace's strategy-independent preparation;
+- here: forward mode's PI driver and point mass (:func:`driver_loop`) and a pass of the lap
+  simulation (:func:`lap_pass`).
 
 All are plain loops over floats. The compiled versions and the Python
 references run the same source (the references are the undecorated functions,
-compiled by :func:`blendopt.jit.compile_kernel`); tests check they agree to
-round-off, and the numpy functions they stand in for are kept as the paths
-without numba. ``BLENDOPT_NO_JIT=1`` in the environment, or numba missing,
-selects those. Speed-ups measured in ``benchmarks/bench_simulate.py``.
+compiled by :func:`blendopt.jit.compile_kernel` through :func:`kernel` /
+:func:`compiled`); tests check they agree to round-off, and the numpy functions
+they stand in for are kept as the paths without numba. ``BLENDOPT_NO_JIT=1`` in
+the environment, or numba missing, selects those. Speed-ups measured in
+``benchmarks/bench_simulate.py``.
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from blendopt import jit
 from blendopt.sim import motion_kernels
-
-# --------------------------------------------------------------------------------------------------
-# pack formulas on floats (the same as blendopt.physics.battery; tests check they agree)
-
-
-def _ocv(s, soc_grid, ocv_grid):
-    n = soc_grid.shape[0]
-    if s <= soc_grid[0]:
-        return ocv_grid[0]
-    if s >= soc_grid[n - 1]:
-        return ocv_grid[n - 1]
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if soc_grid[mid] <= s:
-            lo = mid
-        else:
-            hi = mid
-    return ocv_grid[lo] + (ocv_grid[hi] - ocv_grid[lo]) * (s - soc_grid[lo]) / (soc_grid[hi] - soc_grid[lo])
-
-
-def _charge_limit(s, e, p):
-    # p: r, i_ch, v_max, full_below, regen_max, p_ch_max, i_dis, v_min, dmin, p_dis_max, q
-    r = p[0]
-    width = p[4] - p[3]
-    if width <= 0.0:
-        taper = 1.0 if s < p[4] else 0.0
-    else:
-        taper = min(max((p[4] - s) / width, 0.0), 1.0)
-    i = min(p[1], max(p[2] - e, 0.0) / r) * taper
-    return min((e + r * i) * i, p[5])
-
-
-def _discharge_limit(s, e, p):
-    if not s > p[8]:
-        return 0.0
-    r = p[0]
-    i = min(p[6], max(e - p[7], 0.0) / r, e / (2.0 * r))
-    return min((e - r * i) * i, p[9])
-
-
-def _current(e, r, power):
-    power = min(power, e * e / (4.0 * r))
-    return (e - math.sqrt(max(e * e - 4.0 * r * power, 0.0))) / (2.0 * r)
-
-
-def battery_recursion(start, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars,
-                      soc, p_batt, limited, current, voltage):
-    """Advance the battery from interval ``start`` (SoC ``soc0`` before it); stop at a battery-bound regen.
-
-    Parameters
-    ----------
-    start : int
-        First interval to compute (``soc[start]`` = ``soc0``).
-    dt, p_base, p_regen, p_cap : ndarray
-        Interval lengths [s], traction + auxiliary DC power [W], regen DC power with the
-        motor-limited capacity [W] (negative), the capacity's own DC power [W] (>= 0).
-    has_cap : ndarray of bool
-        Intervals whose regen capacity the battery may scale (braking intervals of a
-        battery-limited capacity) and that have not been re-split yet.
-    soc_grid, ocv_grid : ndarray
-        Pack OCV table [-], [V].
-    pars : ndarray
-        R [ohm], charge current [A], max pack voltage [V], taper start, taper end [-],
-        pack charge power [W], discharge current [A], min pack voltage [V], discharge
-        minimum SoC [-], pack discharge power [W], capacity [A s].
-    soc, p_batt, limited, current, voltage : ndarray
-        Outputs, written in place from ``start``: SoC before each interval and after the last [-],
-        terminal power [W], whether the discharge limit capped it, current (positive on
-        discharge) [A] and terminal voltage U = E - R I [V] over each interval.
-
-    Returns
-    -------
-    int
-        -1 when every interval is done; otherwise the index k of an interval whose
-        regen capacity the battery's charge limit at ``soc[k]`` scales: the caller
-        re-splits it, updates ``p_regen[k]``, clears ``has_cap[k]`` and resumes at k.
-    """
-    n = dt.shape[0]
-    s = soc0
-    soc[start] = s
-    r = pars[0]
-    q = pars[10]
-    m = soc_grid.shape[0]
-    lo = 0  # OCV bracket soc_grid[lo] <= s < soc_grid[lo + 1], walked from the last interval's (SoC moves little)
-    slope = np.empty(m - 1)  # np.interp's form: E = E_lo + slope (s - s_lo)
-    for j in range(m - 1):
-        slope[j] = (ocv_grid[j + 1] - ocv_grid[j]) / (soc_grid[j + 1] - soc_grid[j])
-    half_inv_r = 0.5 / r
-    for k in range(start, n):
-        if s <= soc_grid[0]:
-            e = ocv_grid[0]
-        elif s >= soc_grid[m - 1]:
-            e = ocv_grid[m - 1]
-        else:  # the bracket _ocv's bisection finds, then its formula
-            while lo > 0 and soc_grid[lo] > s:
-                lo -= 1
-            while lo < m - 2 and soc_grid[lo + 1] <= s:
-                lo += 1
-            e = ocv_grid[lo] + slope[lo] * (s - soc_grid[lo])
-        if has_cap[k] and p_cap[k] > _charge_limit(s, e, pars):
-            return k
-        power = p_base[k] + p_regen[k]
-        limited[k] = False
-        if power > 1e-9:  # the discharge limit (>= 0) can only bind on a positive power
-            p_dis = _discharge_limit(s, e, pars)
-            if power > p_dis * (1.0 + 1e-12) + 1e-9:
-                power = max(p_dis, min(power, 0.0))
-                limited[k] = True
-        p_batt[k] = power
-        # the R-int root (_current), with the constant divisions as products
-        e2 = e * e
-        if power > e2 * half_inv_r * 0.5:
-            power_c = e2 * half_inv_r * 0.5
-        else:
-            power_c = power
-        i = (e - math.sqrt(max(e2 - 4.0 * r * power_c, 0.0))) * half_inv_r
-        current[k] = i
-        voltage[k] = e - r * i
-        s = s - i * (dt[k] / q)
-        soc[k + 1] = s
-    return -1
-
-
-def battery_inputs(idx, p_regen_b, p_cap_b, capped, p_trac, aux, p_base, p_regen, p_cap, has_cap):
-    """The battery recursion's inputs over all intervals from the braking points' (in place).
-
-    ``p_base`` = traction DC power + auxiliaries [W]; ``p_regen`` the regen DC power [W] at the braking
-    intervals ``idx`` (0 elsewhere); where ``capped`` (a battery-limited capacity), ``p_cap`` its DC power
-    [W] and ``has_cap`` set at them.
-    """
-    for k in range(p_trac.shape[0]):
-        p_base[k] = p_trac[k] + aux
-        p_regen[k] = 0.0
-        p_cap[k] = 0.0
-        has_cap[k] = False
-    for j in range(idx.shape[0]):
-        k = idx[j]
-        p_regen[k] = p_regen_b[j]
-        if capped:
-            p_cap[k] = p_cap_b[j]
-            has_cap[k] = True
-
-
-def battery_outputs(limited, p_batt, current, volt, soc, p_trac, p_regen, aux, delivered_in, empty_soc, p_motor,
-                    battery_power, delivered, empty):
-    """What the trace keeps of the battery recursion (in place).
-
-    Motor DC power (the battery's less the auxiliaries where the discharge limit capped it, else traction +
-    regen) [W], battery power U I [W], the traction delivered (its motor-limited value times the share of
-    its power the battery gave, where it capped it) [N], and whether a capped interval starts at or below
-    the window's bottom ``empty_soc`` (+1e-9).
-    """
-    for k in range(p_trac.shape[0]):
-        battery_power[k] = current[k] * volt[k]
-        if limited[k]:
-            pm = p_batt[k] - aux
-            p_motor[k] = pm
-            fraction = 0.0
-            if p_trac[k] > 0:
-                fraction = min(max(pm / p_trac[k], 0.0), 1.0)
-            delivered[k] = delivered_in[k] * fraction
-            empty[k] = soc[k] <= empty_soc + 1e-9
-        else:
-            p_motor[k] = p_trac[k] + p_regen[k]
-            delivered[k] = delivered_in[k]
-            empty[k] = False
+from blendopt.sim.battery_kernels import (  # noqa: F401  (the kernels' home before the split; tests use them)
+    _charge_limit,
+    _current,
+    _discharge_limit,
+    _ocv,
+    battery_inputs,
+    battery_outputs,
+    battery_recursion,
+    pack_parameters,
+)
+from blendopt.sim.trace_kernels import (  # noqa: F401
+    N_SUMS,
+    _axis_index,
+    _axis_walk,
+    _regen_power,
+    backward_run,
+    braking_trace,
+    braking_trace_parameters,
+    trace_sums,
+    unit_parameters,
+    unit_power,
+)
 
 
 def driver_loop(vref, aref, cos_g, sin_g, bf, lim_grid, grid_step, pars, v_out):
@@ -257,6 +110,7 @@ def driver_loop(vref, aref, cos_g, sin_g, bf, lim_grid, grid_step, pars, v_out):
 
 # --------------------------------------------------------------------------------------------------
 # compiled versions
+
 
 # --------------------------------------------------------------------------------------------------
 # lap simulation (blendopt.sim.lapsim): one forward or backward pass of d(v^2)/ds = 2 a
@@ -324,335 +178,6 @@ def lap_pass(kap, up, ds, v_start, braking, trac, grid_step, pars, out):
         i_prev = i
 
 
-# --------------------------------------------------------------------------------------------------
-# motor DC power through the efficiency map (blendopt.physics.powertrain.unit_electrical_power_w on floats)
-
-
-def _axis_index(axis, x):
-    # left node of x on a strictly increasing axis (x already clamped to it), as _bracket in powertrain
-    n = axis.shape[0]
-    lo, hi = 0, n
-    while lo < hi:  # number of nodes <= x (searchsorted side="right")
-        mid = (lo + hi) // 2
-        if axis[mid] <= x:
-            lo = mid + 1
-        else:
-            hi = mid
-    i = lo - 1
-    if i < 0:
-        i = 0
-    if i > n - 2:
-        i = n - 2
-    return i
-
-
-def _axis_walk(axis, x, i):
-    # _axis_index(axis, x), walked from cell i: the cell [axis[i], axis[i + 1]) holding x, the first or the
-    # last cell beyond the ends (x is clamped to the axis: then its end node's cell)
-    n = axis.shape[0]
-    while i > 0 and axis[i] > x:
-        i -= 1
-    while i < n - 2 and axis[i + 1] <= x:
-        i += 1
-    return i
-
-
-def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):
-    """DC power [W] of one drive unit for signed tyre forces [N] at vehicle speeds [m/s] (fills ``out``).
-
-    The same formulas, in the same order, as
-    :func:`blendopt.physics.powertrain.unit_electrical_power_w`: motor speed and
-    torque through the gear (its losses on the motor side in traction, on the
-    wheel side in regeneration), the efficiency bilinear on the map's grid with
-    the inputs clamped to its edges, P_m/eta in traction and P_m eta in
-    regeneration, times the number of motors.
-
-    Parameters
-    ----------
-    force, speed : ndarray
-        Tyre force of the unit's axle, traction > 0 [N], and vehicle speed [m/s].
-    pars : ndarray
-        Wheel radius [m], motor count, gear ratio, transmission efficiency [-].
-    speed_axis, torque_axis, eta : ndarray
-        The efficiency map: speeds [rpm], signed torques [N m], efficiency [-] per (speed, torque).
-    out : ndarray
-        DC power [W], negative in regeneration.
-    """
-    r, count, gear, eta_t = pars[0], pars[1], pars[2], pars[3]
-    to_rpm = 60.0 / (2.0 * math.pi)
-    to_radps = 2.0 * math.pi / 60.0
-    s0, s1 = speed_axis[0], speed_axis[speed_axis.shape[0] - 1]
-    t0, t1 = torque_axis[0], torque_axis[torque_axis.shape[0] - 1]
-    i = j = 0  # map cells, walked from the last point's (a trace's points are mostly close)
-    for k in range(force.shape[0]):
-        f = force[k]
-        n_rpm = speed[k] / r * gear * to_rpm
-        wheel_torque = f * r / count
-        if f >= 0:
-            torque = wheel_torque / (gear * eta_t)
-        else:
-            torque = wheel_torque * eta_t / gear
-        p_mech = torque * (n_rpm * to_radps)
-        x = abs(n_rpm)
-        x = min(max(x, s0), s1)
-        y = min(max(torque, t0), t1)
-        i = _axis_walk(speed_axis, x, i)
-        j = _axis_walk(torque_axis, y, j)
-        wi = (x - speed_axis[i]) / (speed_axis[i + 1] - speed_axis[i])
-        wj = (y - torque_axis[j]) / (torque_axis[j + 1] - torque_axis[j])
-        e = ((1 - wi) * ((1 - wj) * eta[i, j] + wj * eta[i, j + 1])
-             + wi * ((1 - wj) * eta[i + 1, j] + wj * eta[i + 1, j + 1]))
-        if p_mech >= 0.0:
-            out[k] = count * (p_mech / e)
-        else:
-            out[k] = count * (p_mech * e)
-
-
-def unit_parameters(unit, wheel_radius_m: float) -> np.ndarray:
-    """Parameter vector of a drive unit for :func:`unit_power`."""
-    return np.array([wheel_radius_m, unit.count, unit.gear_ratio, unit.transmission_efficiency], dtype=float)
-
-
-def braking_trace_parameters(model, regulation, stability_range_g) -> np.ndarray:
-    """Parameter vector of a car in its load state, its R13H and a strategy's stability range for
-    :func:`braking_trace`."""
-    env, aero, reg = model.environment, model.vehicle.aero, regulation
-    lo, hi = (-math.inf, math.inf) if stability_range_g is None else stability_range_g
-    return np.array([model.weight_n, model.mass_kg, model.g, model.a_m, model.b_m, model.h_m, model.l_m,
-                     0.5 * env.air_density_kgpm3, aero.drag_coefficient, aero.frontal_area_m2, aero.drag_height_m,
-                     aero.downforce_area_m2, aero.downforce_front_share, *reg.stability_decel_range_g,
-                     *reg.min_rate_k_range, reg.min_rate_k_offset, reg.min_rate_intercept, reg.min_rate_slope,
-                     lo, hi], dtype=float)
-
-
-# --------------------------------------------------------------------------------------------------
-# KPI sums of a trace (blendopt.sim.simulate.kpis; its numpy path is the reference)
-
-N_SUMS = 21  # length of trace_sums' ``out``
-
-
-def trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unmet_b, p_batt, pedal, grip, ece,
-               stab, unmet_tr, empty, mass, out, counts):
-    """The sums over a trace's intervals its KPIs need, in one pass (fills ``out`` and ``counts``).
-
-    ``out``: [0-7] integrals of F v dt [J] of the braking work max(-F_wheel, 0), the traction, the four
-    brakes (friction front, rear, regen front, rear), the unmet traction (demanded less delivered) and
-    the unmet braking; [8, 9] of max(-P, 0) dt and max(P, 0) dt of the battery power [J]; [10] distance
-    [m]; [11] kinetic energy lost while braking, 1/2 m (v_k^2 - v_k+1^2) over braking intervals [J];
-    [12-16] time [s] with the grip, ECE, stability, unmet-traction flags and unmet braking above 1e-9 N;
-    [17] largest pedal compensation [g]; [18] its sum over braking intervals; [19] their number;
-    [20] distance before the first empty-battery interval [m]. ``counts``: rising edges of the grip, ECE
-    and stability flags; [3] the first empty-battery interval (-1: none).
-    """
-    n = dt.shape[0]
-    # local accumulators (a store to ``out`` in every interval would chain the loop through memory)
-    brake_work = kinetic = pedal_sum = n_braking = 0.0
-    trac = e_ff = e_fr = e_rf = e_rr = unmet_tr_e = unmet_b_e = 0.0
-    e_in = e_out = dist = dist_empty = 0.0
-    t_grip = t_ece = t_stab = t_unmet_tr = t_unmet_b = 0.0
-    c_grip = c_ece = c_stab = 0
-    first_empty = -1
-    prev_g, prev_e, prev_s = False, False, False
-    pmax = -math.inf
-    for k in range(n):
-        d = dt[k]
-        vdt = vm[k] * d
-        f = wheel_force[k]
-        if f < 0.0:
-            brake_work += -f * vdt
-            kinetic += 0.5 * mass * (v[k] * v[k] - v[k + 1] * v[k + 1])
-            pedal_sum += pedal[k]
-            n_braking += 1.0
-        trac += traction[k] * vdt
-        e_ff += ff[k] * vdt
-        e_fr += fr[k] * vdt
-        e_rf += rf[k] * vdt
-        e_rr += rr[k] * vdt
-        unmet_tr_e += (traction[k] - delivered[k]) * vdt
-        unmet_b_e += unmet_b[k] * vdt
-        p = p_batt[k]
-        if p < 0.0:
-            e_in += -p * d
-        else:
-            e_out += p * d
-        if first_empty < 0:
-            if empty[k]:
-                first_empty = k
-                dist_empty = dist
-        dist += vdt
-        g, e, s = grip[k], ece[k], stab[k]
-        if g:
-            t_grip += d
-            if not prev_g:
-                c_grip += 1
-        if e:
-            t_ece += d
-            if not prev_e:
-                c_ece += 1
-        if s:
-            t_stab += d
-            if not prev_s:
-                c_stab += 1
-        prev_g, prev_e, prev_s = g, e, s
-        if unmet_tr[k]:
-            t_unmet_tr += d
-        if unmet_b[k] > 1e-9:
-            t_unmet_b += d
-        if pedal[k] > pmax:
-            pmax = pedal[k]
-    out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7] = (brake_work, trac, e_ff, e_fr, e_rf, e_rr,
-                                                                      unmet_tr_e, unmet_b_e)
-    out[8], out[9], out[10], out[11] = e_in, e_out, dist, kinetic
-    out[12], out[13], out[14], out[15], out[16] = t_grip, t_ece, t_stab, t_unmet_tr, t_unmet_b
-    out[17] = pmax if n > 0 else 0.0
-    out[18], out[19], out[20] = pedal_sum, n_braking, dist_empty
-    counts[0], counts[1], counts[2], counts[3] = c_grip, c_ece, c_stab, first_empty
-
-
-# --------------------------------------------------------------------------------------------------
-# a backward run's braking points onto its trace, with their flags (blendopt.sim.simulate.evaluate_motion)
-
-
-def braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, sin_b, pars, ff, fr, rf, rr, unmet,
-                  flags):
-    """Scatter the braking points' forces onto the trace and flag grip, ECE R13H and stability (in place).
-
-    The same formulas, in the same order, as the numpy reference in
-    :func:`blendopt.sim.simulate._braking_flags_numpy`: R13H in the regulation's frame
-    (:func:`blendopt.physics.braking.ece_utilisation`, Annex 5 loads at the brakes' rate
-    z = (T1 + T2)/(m g)), its stability and minimum-rate rules with a 1e-6 tolerance
-    (:func:`~blendopt.physics.braking.ece_violations`), and the stability flag from the
-    adhesion utilisation with the loads at the deceleration the forces produce
-    (:meth:`blendopt.physics.vehicle.VehicleModel.axle_loads_n`), in the strategy's own
-    range of braking rates. A flag is raised only where the brakes act (T1 + T2 > 1 N).
-
-    Parameters
-    ----------
-    idx : ndarray of int
-        Interval index of each braking point.
-    ffb, frb, rfb, rrb, unmet_b : ndarray
-        Friction front, rear, regen front, rear and unmet braking force [N] at the braking points.
-    grip_b : ndarray of bool
-        Whether the ABS/EBD layer limited the point.
-    road_b, vb, cos_b, sin_b : ndarray
-        Road load [N], speed [m/s] and the grade's cosine and sine at the braking points.
-    pars : ndarray
-        weight [N], mass [kg], g [m/s^2], a, b, h, l [m], 1/2 rho [kg/m^3], C_x [-], S [m^2], drag height [m],
-        C_z S [m^2], downforce front share [-], R13H stability range lo, hi [g], k_lo, k_hi [-], k0 [-],
-        c0 [g], c1 [-], the strategy's stability range lo, hi [g] (-inf, inf: every rate).
-    ff, fr, rf, rr, unmet : ndarray
-        Trace arrays over all intervals, zero outside braking; written at ``idx``.
-    flags : ndarray of bool, shape (3, n)
-        Grip, ECE and stability flags over all intervals, False outside braking; written at ``idx``.
-    """
-    w, m, g, a, b, h, l = pars[0], pars[1], pars[2], pars[3], pars[4], pars[5], pars[6]
-    half_rho, cx, area, hd, czs, share = pars[7], pars[8], pars[9], pars[10], pars[11], pars[12]
-    s_lo, s_hi, klo, khi, k0, c0, c1 = pars[13], pars[14], pars[15], pars[16], pars[17], pars[18], pars[19]
-    r_lo, r_hi = pars[20], pars[21]
-    z_hi = c0 + c1 * (khi - k0)
-    for j in range(idx.shape[0]):
-        k = idx[j]
-        f1f, f2f, f1r, f2r = ffb[j], frb[j], rfb[j], rrb[j]
-        ff[k], fr[k], rf[k], rr[k] = f1f, f2f, f1r, f2r
-        unmet[k] = unmet_b[j]
-        front = f1f + f1r
-        rear = f2f + f2r
-        total = front + rear
-        if not total > 1.0:
-            flags[0, k], flags[1, k], flags[2, k] = False, False, False
-            continue
-        # R13H in the regulation's frame
-        z = (front + rear) / w
-        n1 = w * (b + z * h) / l
-        n2 = w * (a - z * h) / l
-        k1 = front / n1 if n1 > 0 else math.inf
-        if n2 > 0:
-            k2 = rear / n2
-        else:
-            k2 = math.inf if rear > 0 else 0.0
-        stab_ece = (z >= s_lo) and (z <= s_hi) and (k2 - k1 > 1e-6)
-        rate_ece = False
-        if z <= z_hi:
-            allowed = k0 + (z - c0) / c1
-            if allowed < klo:
-                allowed = klo
-            kmax = k1 if k1 >= k2 else k2
-            rate_ece = kmax - allowed > 1e-6
-        # adhesion utilisation with the loads at the deceleration the forces produce
-        d = (total + road_b[j]) / m
-        v = vb[j]
-        q = half_rho * v * v
-        down = q * czs
-        moment = q * cx * area * hd
-        ca, sa = cos_b[j], sin_b[j]
-        fz1 = (m * g * (b * ca - h * sa) + m * d * h - moment) / l + down * share
-        fz2 = (m * g * (a * ca + h * sa) - m * d * h + moment) / l + down * (1.0 - share)
-        stability = (rear / fz2 > front / fz1 + 1e-6) and (z >= r_lo) and (z <= r_hi)
-        flags[0, k] = grip_b[j]
-        flags[1, k] = stab_ece or rate_ece
-        flags[2, k] = stability
-
-
-# --------------------------------------------------------------------------------------------------
-# a backward run after the strategy's split, in one call (blendopt.sim.simulate.evaluate_motion's common path)
-
-
-def _regen_power(rfb, rrb, vb, has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r, out):
-    # _regen_dc_w: each axle with a unit adds its DC power at the negated (regen) tyre force
-    nb = vb.shape[0]
-    neg = np.empty(nb)
-    part = np.empty(nb)
-    for j in range(nb):
-        out[j] = 0.0
-    first = True
-    if has_f:
-        for j in range(nb):
-            neg[j] = -rfb[j]
-        unit_power(neg, vb, unit_f, sp_f, tq_f, eta_f, part)
-        for j in range(nb):
-            out[j] = part[j]
-        first = False
-    if has_r:
-        for j in range(nb):
-            neg[j] = -rrb[j]
-        unit_power(neg, vb, unit_r, sp_r, tq_r, eta_r, part)
-        for j in range(nb):
-            out[j] = part[j] if first else out[j] + part[j]
-
-
-def backward_run(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, vb, road_b, cos_b, sin_b, flag_pars,
-                 has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r,
-                 p_cap_b, capped, p_trac, aux, dt, soc0, soc_grid, ocv_grid, bpars, delivered_in, empty_soc,
-                 unmet_motor, wheel_force, traction, vm, v, pedal, mass,
-                 p_regen_b, p_base, p_regen, p_cap, has_cap, soc, p_batt, limited, current, volt,
-                 p_motor, battery_power, delivered, empty, ff, fr, rf, rr, unmet, flags, unmet_tr, sums, counts):
-    """The regen DC power at the braking points, the battery inputs and recursion, then (when no interval is
-    battery-bound) the trace's battery outputs, its braking forces and flags and its KPI sums: the chain of
-    :func:`battery_inputs`, :func:`battery_recursion`, :func:`battery_outputs`, :func:`braking_trace` and
-    :func:`trace_sums`, whose reference paths the simulator keeps. Returns the recursion's result: -1 when
-    every output is written, else the first battery-bound interval (only the inputs, and the recursion up to
-    it, are written; the caller re-splits and finishes).
-    """
-    _regen_power(rfb, rrb, vb, has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r, p_regen_b)
-    battery_inputs(idx, p_regen_b, p_cap_b, capped, p_trac, aux, p_base, p_regen, p_cap, has_cap)
-    k = battery_recursion(0, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, bpars, soc, p_batt,
-                          limited, current, volt)
-    if k >= 0:
-        return k
-    battery_outputs(limited, p_batt, current, volt, soc, p_trac, p_regen, aux, delivered_in, empty_soc, p_motor,
-                    battery_power, delivered, empty)
-    n = p_trac.shape[0]
-    for i in range(n):
-        ff[i] = fr[i] = rf[i] = rr[i] = unmet[i] = 0.0
-        flags[0, i] = flags[1, i] = flags[2, i] = False
-        unmet_tr[i] = unmet_motor[i] or limited[i]
-    braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, sin_b, flag_pars, ff, fr, rf, rr,
-                  unmet, flags)
-    trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unmet, battery_power, pedal, flags[0],
-               flags[1], flags[2], unmet_tr, empty, mass, sums, counts)
-    return -1
-
-
 REFERENCE = {"battery_recursion": battery_recursion, "driver_loop": driver_loop, "lap_pass": lap_pass,
              "unit_power": unit_power, "trace_sums": trace_sums,
              "braking_trace": braking_trace, "battery_inputs": battery_inputs, "battery_outputs": battery_outputs,
@@ -684,15 +209,6 @@ def compiled(name: str):
     return jit.compile_kernel(REFERENCE[name], HELPERS)
 
 
-def pack_parameters(battery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(SoC grid, pack OCV grid [V], parameter vector) of a battery for :func:`battery_recursion`."""
-    b = battery
-    pars = np.array([b.resistance_ohm, b.max_charge_current_a, b.cell_max_voltage_v * b.cells_series,
-                     b.regen_full_below_soc, b.regen_max_soc, b.pack_max_charge_power_w, b.max_discharge_current_a,
-                     b.cell_min_voltage_v * b.cells_series, b.discharge_min_soc, b.pack_max_discharge_power_w,
-                     b.capacity_as], dtype=float)
-    return b.ocv.soc.astype(float), (b.ocv.ocv_v * b.cells_series).astype(float), pars
-
-
-__all__ = ["backward_run", "battery_inputs", "battery_outputs", "battery_recursion", "braking_trace", "braking_trace_parameters", "compiled", "driver_loop", "jit_enabled", "kernel", "lap_pass", "pack_parameters", "trace_sums",
-           "unit_parameters", "unit_power"]
+__all__ = ["N_SUMS", "backward_run", "battery_inputs", "battery_outputs", "battery_recursion", "braking_trace",
+           "braking_trace_parameters", "compiled", "driver_loop", "jit_enabled", "kernel", "lap_pass",
+           "pack_parameters", "trace_sums", "unit_parameters", "unit_power"]

@@ -14,8 +14,6 @@ iteration to 1e-10 in SoC. Energies are integrals of U I over each interval.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from blendopt.cycles import Cycle, get_cycle
@@ -25,12 +23,23 @@ from blendopt.physics import battery as bat
 from blendopt.physics import braking
 from blendopt.physics import powertrain as ptm
 from blendopt.physics.limits import RegenLimits
-from blendopt.sim import kernels, motion_kernels
-from blendopt.sim.analysis import wheel_force
-from blendopt.sim.results import AxleEnergy, Counts, Kpis, SimResult, Trace
+from blendopt.sim import kernels
+from blendopt.sim.kpis import _trace_sums, _trace_sums_numpy, kpis  # noqa: F401
+from blendopt.sim.motion import (  # noqa: F401  (the preparation; tests and benchmarks reach it here)
+    _BY_IDENTITY,
+    _MOTIONS,
+    _UNIT_PARS,
+    _axle_power_w,
+    _has_units,
+    _Motion,
+    _prepared,
+    _regen_dc_w,
+    _traction_split,
+    _unit_plan,
+    clear_cache,
+)
+from blendopt.sim.results import SimResult, Trace
 from blendopt.strategies import Strategy, make_strategy
-from blendopt.strategies.base import BrakingLoads, braking_loads
-from blendopt.units import J_PER_KWH, KMH_PER_MPS
 
 
 def default_settings(problem) -> SimulationParams:
@@ -46,260 +55,6 @@ def default_settings(problem) -> SimulationParams:
 
 _SINGLE_RESPLITS = 8  # battery-bound intervals re-split one at a time before the suffix fixed point
 _FIXED_POINT_PASSES = 60
-_CACHE_SIZE = 6  # prepared motions kept (each holds ~30 arrays of the trace's length) ...
-_CACHE_SAMPLES = 200_000  # ... and at most about this many samples in all (~50 MB; the newest is always kept)
-
-
-def _traction_split(problem, force_n, v):
-    """Traction force per driven axle, shared in proportion to the axles' limits and capped by them.
-
-    Returns (front_n, rear_n, total_limit_n).
-    """
-    pt = problem.powertrain
-    lim_f = ptm.traction_force_limit_n(pt, "front", v)
-    lim_r = ptm.traction_force_limit_n(pt, "rear", v)
-    total = lim_f + lim_r
-    share_f = np.where(total > 0, lim_f / np.where(total > 0, total, 1.0), 0.5)
-    return np.minimum(force_n * share_f, lim_f), np.minimum(force_n * (1 - share_f), lim_r), total
-
-
-def _axle_power_w(pt, axle, force_n, v):
-    """DC power [W] of an axle's units for signed tyre forces [N] at speeds [m/s].
-
-    :func:`blendopt.physics.powertrain.axle_electrical_power_w`; on an axle with one
-    drive unit, through the compiled :func:`blendopt.sim.kernels.unit_power` (the
-    same formulas in the same order) when the kernels are compiled.
-    """
-    plan = _unit_plan(pt, axle)
-    if plan is not None and kernels.jit_enabled():
-        out = np.empty(np.shape(force_n))
-        kernels.compiled("unit_power")(np.ascontiguousarray(force_n, dtype=float), np.ascontiguousarray(v, dtype=float),
-                                       *plan, out)
-        return out
-    return ptm.axle_electrical_power_w(pt, axle, force_n, v)
-
-
-def _unit_plan(pt, axle):
-    """(unit_power parameters, map speeds, torques, efficiencies) of an axle with one drive unit, else None."""
-    key = (id(pt), axle)
-    held = _UNIT_PARS.get(key)
-    if held is None or held[0] is not pt:
-        units = pt.axle_units(axle)
-        plan = None
-        if len(units) == 1:
-            unit = units[0]
-            emap = unit.motor.efficiency
-            plan = (kernels.unit_parameters(unit, pt.wheel_radius_m), emap.speed_rpm, emap.torque_nm, emap.eta)
-        held = _UNIT_PARS[key] = (pt, plan, bool(units))
-    return held[1]
-
-
-def _has_units(pt, axle) -> bool:
-    """Whether an axle has a motor (cached with :func:`_unit_plan`)."""
-    _unit_plan(pt, axle)
-    return _UNIT_PARS[(id(pt), axle)][2]
-
-
-_UNIT_PARS: dict = {}  # (id(powertrain), axle) -> (the powertrain, its unit_power plan or None, whether it has units)
-
-
-def _regen_dc_w(pt, front_n, rear_n, v):
-    """DC power [W] of regen tyre forces (negative: into the battery); an axle without motors adds nothing."""
-    out = None
-    if pt is not None:
-        for axle, force in (("front", front_n), ("rear", rear_n)):
-            if _has_units(pt, axle):
-                p = _axle_power_w(pt, axle, -np.asarray(force, dtype=float), v)
-                out = p if out is None else out + p
-    return np.zeros(np.shape(front_n)) if out is None else out
-
-
-class _Motion:
-    """What a speed trace needs whatever the strategy and the SoC (computed once, shared by strategies).
-
-    Wheel force and its braking / traction parts, the traction through the motors
-    and its DC power, the braking points, and per regen capacity the motor-limited
-    capacity at those points and its DC power. Arrays are read-only: traces of
-    several strategies on one motion share them.
-    """
-
-    def __init__(self, problem, model, t, v, grade, mu):
-        g_samples = np.broadcast_to(np.asarray(grade, dtype=float), t.shape)
-        self.t, self.v = t, v
-        self.n = t.size - 1
-        pt = problem.powertrain
-        units = None if pt is None else (pt.axle_units("front"), pt.axle_units("rear"))
-        if units is not None and all(len(u) <= 1 for u in units) and kernels.jit_enabled():
-            self._prepare_compiled(pt, units, model, np.ascontiguousarray(g_samples), float(mu))
-        else:
-            self._prepare_numpy(problem, model, g_samples, mu)
-        for value in (*vars(self).values(), *(getattr(self.loads, f.name) for f in dataclasses.fields(self.loads))):
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
-        self._capacity: dict = {}
-        self._pack = None
-        self._flag_pars: dict = {}
-
-    def _prepare_numpy(self, problem, model, g_samples, mu):
-        """The preparation in numpy (the reference; without numba, and for axles with several units)."""
-        wp = wheel_force(model, self.t, self.v, g_samples)
-        self.dt, self.vm, self.a, self.force = wp.dt_s, wp.speed_mps, wp.accel_mps2, wp.force_n
-        self.gm = 0.5 * (g_samples[1:] + g_samples[:-1])
-        self.braking_mask = self.force < 0
-        self.demand = np.where(self.braking_mask, -self.force, 0.0)
-        self.traction = np.where(self.braking_mask, 0.0, self.force)
-        n = self.n
-        pt = problem.powertrain
-        if pt is not None:
-            tr_f, tr_r, self.tr_lim = _traction_split(problem, self.traction, self.vm)
-            self.unmet_motor = self.traction > self.tr_lim * (1 + 1e-9)
-            self.p_trac = _axle_power_w(pt, "front", tr_f, self.vm) + _axle_power_w(pt, "rear", tr_r, self.vm)
-            self.delivered = np.minimum(self.traction, self.tr_lim)
-        else:
-            self.tr_lim = None
-            self.unmet_motor = self.traction > 0
-            self.p_trac = np.zeros(n)
-            self.delivered = np.zeros(n)
-        self.idx = np.nonzero(self.braking_mask)[0]
-        self.db, self.vb, self.gb = self.demand[self.idx], self.vm[self.idx], self.gm[self.idx]
-        self.decel_g = np.where(self.braking_mask, -self.a / model.g, 0.0)
-        self.loads = braking_loads(model, self.db, mu, self.vb, self.gb)
-        self.cos_gb, self.sin_gb = np.cos(self.gb), np.sin(self.gb)
-
-    def _prepare_compiled(self, pt, units, model, g, mu):
-        """The preparation through :mod:`blendopt.sim.motion_kernels` (the same formulas on floats)."""
-        n = self.n
-        pv = motion_kernels.vehicle_parameters(model)
-        u_f, u_r = (motion_kernels.traction_parameters(u[0] if u else None, pt.wheel_radius_m) for u in units)
-        (self.dt, self.vm, self.a, self.gm, self.force, self.demand, self.traction, tr_f, tr_r, self.tr_lim,
-         self.delivered, self.decel_g, road) = (np.empty(n) for _ in range(13))
-        self.unmet_motor, self.braking_mask = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
-        kernels.compiled("motion_intervals")(self.t, self.v, g, pv, u_f, u_r, self.dt, self.vm, self.a, self.gm,
-                                             self.force, self.demand, self.traction, tr_f, tr_r, self.tr_lim,
-                                             self.unmet_motor, self.delivered, self.decel_g, self.braking_mask, road)
-        self.p_trac = _axle_power_w(pt, "front", tr_f, self.vm) + _axle_power_w(pt, "rear", tr_r, self.vm)
-        self.idx = idx = np.nonzero(self.braking_mask)[0]
-        self.db, self.vb, self.gb = self.demand[idx], self.vm[idx], self.gm[idx]
-        nb = idx.size
-        self.cos_gb, self.sin_gb = np.empty(nb), np.empty(nb)
-        loads = [road[idx], *(np.empty(nb) for _ in range(8))]
-        kernels.compiled("braking_point_loads")(self.db, self.vb, self.gb, loads[0], mu, pv, self.cos_gb,
-                                                self.sin_gb, *loads[1:])
-        self.loads = BrakingLoads(*loads)
-
-    def pack(self, battery):
-        """:func:`blendopt.sim.kernels.pack_parameters` of the problem's battery (computed once)."""
-        if self._pack is None:
-            self._pack = kernels.pack_parameters(battery)
-        return self._pack
-
-    def flag_parameters(self, model, regulation, stability_range_g):
-        """:func:`blendopt.sim.kernels.braking_trace_parameters` (kept per car, regulation and range)."""
-        key = (id(model), id(regulation), stability_range_g)
-        hit = self._flag_pars.get(key)
-        if hit is None or hit[0] is not model or hit[1] is not regulation:
-            hit = self._flag_pars[key] = (model, regulation,
-                                          kernels.braking_trace_parameters(model, regulation, stability_range_g))
-        return hit[2]
-
-    def capacity(self, cap, soc0):
-        """(motor-limited capacity (front, rear) [N] at the braking points, its DC power [W] or None)."""
-        limits = isinstance(cap, RegenLimits)
-        key = (type(cap), id(cap.powertrain), id(cap.battery)) if limits else (id(cap), soc0)
-        hit = self._capacity.get(key)
-        if hit is None:
-            if limits:
-                pt = cap.powertrain
-                units = (pt.axle_units("front"), pt.axle_units("rear"))
-                if type(cap) is RegenLimits and all(len(u) <= 1 for u in units) and kernels.jit_enabled():
-                    # RegenLimits.motor_limits_n compiled (blendopt.sim.motion_kernels.regen_limits)
-                    motor_cap = (np.empty(self.vb.shape), np.empty(self.vb.shape))
-                    kernels.compiled("regen_limits")(
-                        self.vb, *(motion_kernels.regen_parameters(u[0] if u else None, pt.wheel_radius_m)
-                                   for u in units), *motor_cap)
-                else:
-                    motor_cap = cap.motor_limits_n(self.vb)
-                p_cap = -_regen_dc_w(pt, motor_cap[0], motor_cap[1], self.vb) if cap.battery is not None else None
-            else:
-                motor_cap = cap(self.vb, np.full(self.vb.shape, soc0))
-                p_cap = None
-            motor_cap = tuple(np.asarray(x, dtype=float) for x in motor_cap)
-            for x in (*motor_cap, p_cap):
-                if x is not None:
-                    x.flags.writeable = False
-            hit = self._capacity[key] = (cap, motor_cap, p_cap)  # the capacity object held: its id stays unique
-        return hit[1], hit[2]
-
-
-_MOTIONS: dict = {}
-
-
-def clear_cache() -> None:
-    """Forget the prepared motions :func:`simulate` keeps (the last few speed traces it evaluated).
-
-    Strategies simulated on the same cycle share one preparation (wheel force,
-    traction power, braking points and loads); after this, the next run prepares
-    its motion again (a cold run, as the benchmarks time it).
-    """
-    _MOTIONS.clear()
-    _BY_IDENTITY.clear()
-    _UNIT_PARS.clear()
-
-
-def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
-    """The :class:`_Motion` of a speed trace, from a small cache keyed by the objects and the arrays' bytes."""
-    t = np.asarray(time_s, dtype=float)
-    v = np.asarray(speed_mps, dtype=float)
-    g = np.asarray(grade_rad, dtype=float)
-    objects = (model.vehicle, model.environment, problem.powertrain, problem.battery)
-    if all(_unchanging(x) for x in (t, v, g)):
-        # a Cycle's own arrays (read-only, owning their data): the same objects are the same trace
-        fast = (tuple(id(o) for o in objects), model.load_state, float(mu), id(t), id(v), id(g))
-        hit = _BY_IDENTITY.get(fast)
-        if hit is not None and all(a is b for a, b in zip(hit[0], (*objects, t, v, g), strict=True)):
-            entry = _MOTIONS.get(hit[2])
-            if entry is not None and entry[2] is hit[1]:
-                _MOTIONS[hit[2]] = _MOTIONS.pop(hit[2])  # most recently used last
-                return hit[1]
-    else:
-        fast = None
-    key = (tuple(id(o) for o in objects), model.load_state, float(mu), t.size, hash(t.tobytes()),
-           hash(v.tobytes()), g.shape, hash(g.tobytes()))
-    hit = _MOTIONS.get(key)
-    if hit is not None:
-        held, (t0, v0, g0), motion = hit
-        if (all(a is b for a, b in zip(held, objects, strict=True)) and np.array_equal(t0, t)
-                and np.array_equal(v0, v) and np.array_equal(g0, g)):
-            _MOTIONS[key] = _MOTIONS.pop(key)  # most recently used last
-            if fast is not None:
-                _remember(fast, (*objects, t, v, g), motion, key)
-            return motion
-    t_own, v_own, g_own = (np.array(x, dtype=float) for x in (t, v, g))
-    for x in (t_own, v_own, g_own):
-        x.flags.writeable = False
-    motion = _Motion(problem, model, t_own, v_own, g_own, mu)
-    _MOTIONS[key] = (objects, (t_own, v_own, g_own), motion)
-    while len(_MOTIONS) > 1 and (len(_MOTIONS) > _CACHE_SIZE
-                                 or sum(entry[2].n for entry in _MOTIONS.values()) > _CACHE_SAMPLES):
-        _MOTIONS.pop(next(iter(_MOTIONS)))
-    if fast is not None:
-        _remember(fast, (*objects, t, v, g), motion, key)
-    return motion
-
-
-def _unchanging(x: np.ndarray) -> bool:
-    """Whether an array cannot change under the simulator: read-only and owning its data (a Cycle's)."""
-    return not x.flags.writeable and x.base is None
-
-
-_BY_IDENTITY: dict = {}  # ids of the objects and arrays -> (those objects, the motion, its key in _MOTIONS)
-
-
-def _remember(fast, held, motion, key) -> None:
-    _BY_IDENTITY[fast] = (held, motion, key)
-    if len(_BY_IDENTITY) > 2 * _CACHE_SIZE:  # forget what _MOTIONS no longer holds
-        for k in [k for k, entry in _BY_IDENTITY.items() if entry[2] not in _MOTIONS]:
-            del _BY_IDENTITY[k]
 
 
 def _braking_flags_numpy(problem, strategy: Strategy, m: _Motion, forces, grip_b):
@@ -625,115 +380,6 @@ def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: Simulati
             break  # the battery never limits traction: this pass and its evaluation stand
         batt_force = new_bf
     return t, v_out.copy(), vref, trace
-
-
-# ---------------------------------------------------------------------------
-# KPIs
-# ---------------------------------------------------------------------------
-
-
-def _trace_sums_numpy(trace: Trace):
-    """:func:`blendopt.sim.kernels.trace_sums` in numpy (the reference; used without the compiled kernels)."""
-    dt, vm = trace.dt_s, trace.v_mid_mps
-    vdt = vm * dt
-    unmet_b = trace.unmet_braking_n
-    out = [float(x @ vdt) for x in (np.maximum(-trace.wheel_force_n, 0.0), trace.traction_n, trace.friction_front_n,
-                                     trace.friction_rear_n, trace.regen_front_n, trace.regen_rear_n,
-                                     trace.traction_n - trace.traction_delivered_n, unmet_b)]
-    p = trace.battery_power_w
-    out += [float(x @ dt) for x in (np.maximum(-p, 0.0), np.maximum(p, 0.0))]
-    braking_mask = trace.wheel_force_n < 0
-    v = trace.speed_mps
-    out += [float(np.sum(vdt)),
-            float(np.sum(np.where(braking_mask, 0.5 * trace.mass_kg * (v[:-1] ** 2 - v[1:] ** 2), 0.0)))]
-    counts = []
-    for i, mask in enumerate((trace.grip_flag, trace.ece_flag, trace.stability_flag, trace.unmet_traction,
-                              unmet_b > 1e-9)):
-        if not mask.any():
-            out.append(0.0)
-            if i < 3:
-                counts.append(0)
-            continue
-        out.append(float(np.sum(dt[mask])))
-        if i < 3:
-            counts.append(int(np.count_nonzero(mask[1:] & ~mask[:-1])) + int(mask[0]))
-    pedal = trace.pedal_compensation_g
-    out += [float(pedal.max()) if pedal.size else 0.0, float(np.sum(pedal[braking_mask])),
-            float(np.count_nonzero(braking_mask))]
-    empty = np.nonzero(trace.battery_empty)[0]
-    out.append(float(np.sum(vdt[: empty[0]])) if empty.size else 0.0)
-    counts.append(int(empty[0]) if empty.size else -1)
-    return out, counts
-
-
-def _trace_sums(trace: Trace):
-    """(sums, counts) of :func:`blendopt.sim.kernels.trace_sums`: compiled, or the numpy reference."""
-    if not kernels.jit_enabled():
-        return _trace_sums_numpy(trace)
-    out = np.empty(kernels.N_SUMS)
-    counts = np.empty(4, dtype=np.int64)
-    c = np.ascontiguousarray
-    kernels.compiled("trace_sums")(
-        c(trace.dt_s), c(trace.v_mid_mps), c(trace.speed_mps), c(trace.wheel_force_n), c(trace.traction_n),
-        c(trace.traction_delivered_n), c(trace.friction_front_n), c(trace.friction_rear_n),
-        c(trace.regen_front_n), c(trace.regen_rear_n), c(trace.unmet_braking_n), c(trace.battery_power_w),
-        c(trace.pedal_compensation_g), c(trace.grip_flag), c(trace.ece_flag), c(trace.stability_flag),
-        c(trace.unmet_traction), c(trace.battery_empty), float(trace.mass_kg), out, counts)
-    return out.tolist(), counts.tolist()
-
-
-def kpis(trace: Trace, cycle_name: str, sums=None) -> Kpis:
-    """Thesis KPIs (eqs. 4.1-4.2, Table 4.1) and the simulator's own checks of a trace.
-
-    Energies are sums of F v dt (or U I dt) over the intervals, events the rising
-    edges of each flag, all in one pass (:func:`blendopt.sim.kernels.trace_sums`).
-    ``sums``: those sums of this trace when already computed (``evaluate_motion(sums_out=)``).
-    """
-    sums, counts = _trace_sums(trace) if sums is None else sums
-    (braking, traction, fric_front, fric_rear, regen_front, regen_rear, unmet_traction_kwh,
-     unmet_braking_kwh, regen_batt, batt_out) = (x / J_PER_KWH for x in sums[:10])
-    distance_km = sums[10] / 1000.0
-    kinetic = sums[11] / J_PER_KWH
-    durations = sums[12:17]
-    pedal_max, pedal_sum, n_braking, empty_m = sums[17:21]
-    regen_tyre = regen_front + regen_rear
-    xi = 100.0 * regen_batt / batt_out if batt_out > 0 else 0.0
-    err = 0.0
-    if trace.reference_speed_mps is not None:
-        err = float(np.max(np.abs(trace.reference_speed_mps - trace.speed_mps))) * KMH_PER_MPS
-    empty = counts[3]
-    return Kpis(
-        cycle=cycle_name,
-        distance_km=distance_km,
-        traction_energy_kwh=traction,
-        braking_energy_kwh=braking,
-        kinetic_braking_energy_kwh=kinetic,
-        braking_share_pct=100.0 * braking / traction if traction > 0 else 0.0,
-        regen_tyre_energy_kwh=regen_tyre,
-        regen_energy_kwh=regen_batt,
-        battery_out_kwh=batt_out,
-        braking_efficiency_pct=100.0 * regen_batt / kinetic if kinetic > 0 else 0.0,
-        brake_work_efficiency_pct=100.0 * regen_batt / braking if braking > 0 else 0.0,
-        regen_share_pct=100.0 * regen_tyre / braking if braking > 0 else 0.0,
-        regen_path_efficiency_pct=100.0 * regen_batt / regen_tyre if regen_tyre > 0 else 0.0,
-        xi_reg_pct=xi,
-        range_extension_km=distance_km * xi / 100.0,
-        soc_start=float(trace.soc[0]),
-        soc_end=float(trace.soc[-1]),
-        axle_energy_kwh=AxleEnergy(friction_front=fric_front, friction_rear=fric_rear, regen_front=regen_front,
-                                   regen_rear=regen_rear),
-        violations=Counts(*counts[:3]),
-        violation_duration_s=Counts(*durations[:3]),
-        max_speed_error_kmh=err,
-        pedal_compensation_max_g=pedal_max,
-        pedal_compensation_mean_g=pedal_sum / n_braking if n_braking > 0 else 0.0,
-        unmet_traction_s=durations[3],
-        unmet_traction_kwh=unmet_traction_kwh,
-        unmet_braking_kwh=unmet_braking_kwh,
-        unmet_braking_s=durations[4],
-        battery_empty_at_s=float(trace.time_s[empty]) if empty >= 0 else None,
-        battery_empty_at_km=empty_m / 1000.0 if empty >= 0 else None,
-    )
 
 
 # ---------------------------------------------------------------------------

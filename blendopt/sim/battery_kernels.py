@@ -1,0 +1,191 @@
+"""The battery as a causal recursion over a trace's intervals, compiled with numba (via blendopt.sim.kernels).
+
+The pack formulas on floats (the same as :mod:`blendopt.physics.battery`; tests check they agree), the
+recursion and what goes in and comes out of it. Plain loops: the undecorated functions are the references.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# --------------------------------------------------------------------------------------------------
+# pack formulas on floats (the same as blendopt.physics.battery; tests check they agree)
+
+
+def _ocv(s, soc_grid, ocv_grid):
+    n = soc_grid.shape[0]
+    if s <= soc_grid[0]:
+        return ocv_grid[0]
+    if s >= soc_grid[n - 1]:
+        return ocv_grid[n - 1]
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if soc_grid[mid] <= s:
+            lo = mid
+        else:
+            hi = mid
+    return ocv_grid[lo] + (ocv_grid[hi] - ocv_grid[lo]) * (s - soc_grid[lo]) / (soc_grid[hi] - soc_grid[lo])
+
+
+def _charge_limit(s, e, p):
+    # p: r, i_ch, v_max, full_below, regen_max, p_ch_max, i_dis, v_min, dmin, p_dis_max, q
+    r = p[0]
+    width = p[4] - p[3]
+    if width <= 0.0:
+        taper = 1.0 if s < p[4] else 0.0
+    else:
+        taper = min(max((p[4] - s) / width, 0.0), 1.0)
+    i = min(p[1], max(p[2] - e, 0.0) / r) * taper
+    return min((e + r * i) * i, p[5])
+
+
+def _discharge_limit(s, e, p):
+    if not s > p[8]:
+        return 0.0
+    r = p[0]
+    i = min(p[6], max(e - p[7], 0.0) / r, e / (2.0 * r))
+    return min((e - r * i) * i, p[9])
+
+
+def _current(e, r, power):
+    power = min(power, e * e / (4.0 * r))
+    return (e - math.sqrt(max(e * e - 4.0 * r * power, 0.0))) / (2.0 * r)
+
+
+def battery_recursion(start, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars,
+                      soc, p_batt, limited, current, voltage):
+    """Advance the battery from interval ``start`` (SoC ``soc0`` before it); stop at a battery-bound regen.
+
+    Parameters
+    ----------
+    start : int
+        First interval to compute (``soc[start]`` = ``soc0``).
+    dt, p_base, p_regen, p_cap : ndarray
+        Interval lengths [s], traction + auxiliary DC power [W], regen DC power with the
+        motor-limited capacity [W] (negative), the capacity's own DC power [W] (>= 0).
+    has_cap : ndarray of bool
+        Intervals whose regen capacity the battery may scale (braking intervals of a
+        battery-limited capacity) and that have not been re-split yet.
+    soc_grid, ocv_grid : ndarray
+        Pack OCV table [-], [V].
+    pars : ndarray
+        R [ohm], charge current [A], max pack voltage [V], taper start, taper end [-],
+        pack charge power [W], discharge current [A], min pack voltage [V], discharge
+        minimum SoC [-], pack discharge power [W], capacity [A s].
+    soc, p_batt, limited, current, voltage : ndarray
+        Outputs, written in place from ``start``: SoC before each interval and after the last [-],
+        terminal power [W], whether the discharge limit capped it, current (positive on
+        discharge) [A] and terminal voltage U = E - R I [V] over each interval.
+
+    Returns
+    -------
+    int
+        -1 when every interval is done; otherwise the index k of an interval whose
+        regen capacity the battery's charge limit at ``soc[k]`` scales: the caller
+        re-splits it, updates ``p_regen[k]``, clears ``has_cap[k]`` and resumes at k.
+    """
+    n = dt.shape[0]
+    s = soc0
+    soc[start] = s
+    r = pars[0]
+    q = pars[10]
+    m = soc_grid.shape[0]
+    lo = 0  # OCV bracket soc_grid[lo] <= s < soc_grid[lo + 1], walked from the last interval's (SoC moves little)
+    slope = np.empty(m - 1)  # np.interp's form: E = E_lo + slope (s - s_lo)
+    for j in range(m - 1):
+        slope[j] = (ocv_grid[j + 1] - ocv_grid[j]) / (soc_grid[j + 1] - soc_grid[j])
+    half_inv_r = 0.5 / r
+    for k in range(start, n):
+        if s <= soc_grid[0]:
+            e = ocv_grid[0]
+        elif s >= soc_grid[m - 1]:
+            e = ocv_grid[m - 1]
+        else:  # the bracket _ocv's bisection finds, then its formula
+            while lo > 0 and soc_grid[lo] > s:
+                lo -= 1
+            while lo < m - 2 and soc_grid[lo + 1] <= s:
+                lo += 1
+            e = ocv_grid[lo] + slope[lo] * (s - soc_grid[lo])
+        if has_cap[k] and p_cap[k] > _charge_limit(s, e, pars):
+            return k
+        power = p_base[k] + p_regen[k]
+        limited[k] = False
+        if power > 1e-9:  # the discharge limit (>= 0) can only bind on a positive power
+            p_dis = _discharge_limit(s, e, pars)
+            if power > p_dis * (1.0 + 1e-12) + 1e-9:
+                power = max(p_dis, min(power, 0.0))
+                limited[k] = True
+        p_batt[k] = power
+        # the R-int root (_current), with the constant divisions as products
+        e2 = e * e
+        if power > e2 * half_inv_r * 0.5:
+            power_c = e2 * half_inv_r * 0.5
+        else:
+            power_c = power
+        i = (e - math.sqrt(max(e2 - 4.0 * r * power_c, 0.0))) * half_inv_r
+        current[k] = i
+        voltage[k] = e - r * i
+        s = s - i * (dt[k] / q)
+        soc[k + 1] = s
+    return -1
+
+
+def battery_inputs(idx, p_regen_b, p_cap_b, capped, p_trac, aux, p_base, p_regen, p_cap, has_cap):
+    """The battery recursion's inputs over all intervals from the braking points' (in place).
+
+    ``p_base`` = traction DC power + auxiliaries [W]; ``p_regen`` the regen DC power [W] at the braking
+    intervals ``idx`` (0 elsewhere); where ``capped`` (a battery-limited capacity), ``p_cap`` its DC power
+    [W] and ``has_cap`` set at them.
+    """
+    for k in range(p_trac.shape[0]):
+        p_base[k] = p_trac[k] + aux
+        p_regen[k] = 0.0
+        p_cap[k] = 0.0
+        has_cap[k] = False
+    for j in range(idx.shape[0]):
+        k = idx[j]
+        p_regen[k] = p_regen_b[j]
+        if capped:
+            p_cap[k] = p_cap_b[j]
+            has_cap[k] = True
+
+
+def battery_outputs(limited, p_batt, current, volt, soc, p_trac, p_regen, aux, delivered_in, empty_soc, p_motor,
+                    battery_power, delivered, empty):
+    """What the trace keeps of the battery recursion (in place).
+
+    Motor DC power (the battery's less the auxiliaries where the discharge limit capped it, else traction +
+    regen) [W], battery power U I [W], the traction delivered (its motor-limited value times the share of
+    its power the battery gave, where it capped it) [N], and whether a capped interval starts at or below
+    the window's bottom ``empty_soc`` (+1e-9).
+    """
+    for k in range(p_trac.shape[0]):
+        battery_power[k] = current[k] * volt[k]
+        if limited[k]:
+            pm = p_batt[k] - aux
+            p_motor[k] = pm
+            fraction = 0.0
+            if p_trac[k] > 0:
+                fraction = min(max(pm / p_trac[k], 0.0), 1.0)
+            delivered[k] = delivered_in[k] * fraction
+            empty[k] = soc[k] <= empty_soc + 1e-9
+        else:
+            p_motor[k] = p_trac[k] + p_regen[k]
+            delivered[k] = delivered_in[k]
+            empty[k] = False
+
+
+def pack_parameters(battery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(SoC grid, pack OCV grid [V], parameter vector) of a battery for :func:`battery_recursion`."""
+    b = battery
+    pars = np.array([b.resistance_ohm, b.max_charge_current_a, b.cell_max_voltage_v * b.cells_series,
+                     b.regen_full_below_soc, b.regen_max_soc, b.pack_max_charge_power_w, b.max_discharge_current_a,
+                     b.cell_min_voltage_v * b.cells_series, b.discharge_min_soc, b.pack_max_discharge_power_w,
+                     b.capacity_as], dtype=float)
+    return b.ocv.soc.astype(float), (b.ocv.ocv_v * b.cells_series).astype(float), pars
+
+
+__all__ = ["battery_inputs", "battery_outputs", "battery_recursion", "pack_parameters"]
