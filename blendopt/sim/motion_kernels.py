@@ -65,24 +65,30 @@ def regen_parameters(unit, wheel_radius_m: float) -> np.ndarray:
                      m.regen_peak_power_w, m.max_speed_rpm, m.regen_fade_start_rpm, m.regen_cutoff_rpm], dtype=float)
 
 
-def _regen_limit(v, u):
-    # powertrain.unit_regen_force_limit_n of one unit (0 without one): torque envelope, low-speed fade, gear
-    if u[0] == 0.0:
-        return 0.0
-    r, count, gear, eta_t = u[1], u[2], u[3], u[4]
-    n = v / r * gear * (60.0 / (2.0 * math.pi))
+def _envelope(v, u):
+    # a unit's motor speed |n| [rpm] at vehicle speed v and its torque limit min(T_peak, P_peak / omega) [N m],
+    # 0 from the speed limit (powertrain.max_torque_nm / max_regen_torque_nm without the fade)
+    n = v / u[1] * u[3] * (60.0 / (2.0 * math.pi))
     n = abs(n)
     omega = max(n, 1e-9) * (2.0 * math.pi / 60.0)
     t = min(u[5], u[6] / omega)
     if not n < u[7]:
         t = 0.0
+    return n, t
+
+
+def _regen_limit(v, u):
+    # powertrain.unit_regen_force_limit_n of one unit (0 without one): torque envelope, low-speed fade, gear
+    if u[0] == 0.0:
+        return 0.0
+    n, t = _envelope(v, u)
     width = u[8] - u[9]
     if width <= 0:
         fade = 1.0 if n > u[9] else 0.0
     else:
         fade = min(max((n - u[9]) / width, 0.0), 1.0)
     t = t * fade
-    return count * t * gear / (eta_t * r)
+    return u[2] * t * u[3] / (u[4] * u[1])
 
 
 def regen_limits(vb, unit_f, unit_r, cap_f, cap_r):
@@ -116,14 +122,8 @@ def _traction_limit(v, u):
     # powertrain.unit_traction_force_limit_n of one unit (0 without one)
     if u[0] == 0.0:
         return 0.0
-    r, count, gear, eta_t = u[1], u[2], u[3], u[4]
-    n = v / r * gear * (60.0 / (2.0 * math.pi))
-    n = abs(n)
-    omega = max(n, 1e-9) * (2.0 * math.pi / 60.0)
-    t = min(u[5], u[6] / omega)
-    if not n < u[7]:
-        t = 0.0
-    return count * t * gear * eta_t / r
+    _, t = _envelope(v, u)
+    return u[2] * t * u[3] * u[4] / u[1]
 
 
 def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, demand, traction, tr_f, tr_r, tr_lim,
@@ -208,8 +208,8 @@ def braking_point_loads(db, vb, gb, road_b, mu, p, cos_b, sin_b, decel, fz1, fz2
         grip2[j] = max(mu * f2, 0.0)
 
 
-HELPERS = {"_road_load": _road_load, "_axle_loads": _axle_loads, "_traction_limit": _traction_limit,
-           "_regen_limit": _regen_limit}
+HELPERS = {"_road_load": _road_load, "_axle_loads": _axle_loads, "_envelope": _envelope,
+           "_traction_limit": _traction_limit, "_regen_limit": _regen_limit}
 KERNELS = {"motion_intervals": motion_intervals, "braking_point_loads": braking_point_loads, "regen_limits": regen_limits}
 
 __all__ = ["braking_point_loads", "motion_intervals", "regen_limits", "regen_parameters", "traction_parameters",
