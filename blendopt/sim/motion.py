@@ -111,7 +111,6 @@ class _Motion:
                 value.flags.writeable = False
         self._capacity: dict = {}
         self._pack = None
-        self._flag_pars: dict = {}
 
     def _prepare_numpy(self, problem, model, g_samples, mu):
         """The preparation in numpy (the reference; without numba, and for axles with several units)."""
@@ -167,12 +166,15 @@ class _Motion:
         return self._pack
 
     def flag_parameters(self, model, regulation, stability_range_g):
-        """:func:`blendopt.sim.kernels.braking_trace_parameters` (kept per car, regulation and range)."""
+        """:func:`blendopt.sim.kernels.braking_trace_parameters` (kept per car, regulation and range, across
+        motions: they do not depend on the trace)."""
         key = (id(model), id(regulation), stability_range_g)
-        hit = self._flag_pars.get(key)
+        hit = _FLAG_PARS.get(key)
         if hit is None or hit[0] is not model or hit[1] is not regulation:
-            hit = self._flag_pars[key] = (model, regulation,
-                                          kernels.braking_trace_parameters(model, regulation, stability_range_g))
+            if len(_FLAG_PARS) > 64:
+                _FLAG_PARS.clear()
+            hit = _FLAG_PARS[key] = (model, regulation,
+                                     kernels.braking_trace_parameters(model, regulation, stability_range_g))
         return hit[2]
 
     def capacity(self, cap, soc0):
@@ -205,6 +207,7 @@ class _Motion:
 
 
 _MOTIONS: dict = {}
+_FLAG_PARS: dict = {}  # (ids of a car, its regulation, a stability range) -> (the car, the regulation, the vector)
 
 
 def clear_cache() -> None:
