@@ -28,7 +28,7 @@ MAX_SAMPLES = 20_000_000  # ~ 230 days at 1 Hz; a guard against a step that woul
 def _frozen(x) -> np.ndarray:
     """A read-only float copy of ``x`` that owns its data."""
     out = np.array(x, dtype=float)
-    out.flags.writeable = False
+    out.setflags(write=False)
     return out
 
 

@@ -106,9 +106,9 @@ class _Motion:
             self._prepare_compiled(pt, units, model, np.ascontiguousarray(g_samples), float(mu))
         else:
             self._prepare_numpy(problem, model, g_samples, mu)
-        for value in (*vars(self).values(), *(getattr(self.loads, f.name) for f in dataclasses.fields(self.loads))):
+        for value in (*vars(self).values(), *(getattr(self.loads, name) for name in _LOAD_FIELDS)):
             if isinstance(value, np.ndarray):
-                value.flags.writeable = False
+                value.setflags(write=False)
         self._capacity: dict = {}
         self._pack = None
 
@@ -146,10 +146,14 @@ class _Motion:
         (self.dt, self.vm, self.a, self.gm, self.force, self.demand, self.traction, tr_f, tr_r, self.tr_lim,
          self.delivered, self.decel_g, road) = (np.empty(n) for _ in range(13))
         self.unmet_motor, self.braking_mask = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+        self.p_trac = np.empty(n)
+        dummy = (np.zeros(4), np.zeros(2), np.zeros(2), np.zeros((2, 2)))
+        plan_f, plan_r = _unit_plan(pt, "front"), _unit_plan(pt, "rear")
         kernels.compiled("motion_intervals")(self.t, self.v, g, pv, u_f, u_r, self.dt, self.vm, self.a, self.gm,
                                              self.force, self.demand, self.traction, tr_f, tr_r, self.tr_lim,
-                                             self.unmet_motor, self.delivered, self.decel_g, self.braking_mask, road)
-        self.p_trac = _axle_power_w(pt, "front", tr_f, self.vm) + _axle_power_w(pt, "rear", tr_r, self.vm)
+                                             self.unmet_motor, self.delivered, self.decel_g, self.braking_mask, road,
+                                             plan_f is not None, *(plan_f or dummy), plan_r is not None,
+                                             *(plan_r or dummy), self.p_trac)
         self.idx = idx = np.nonzero(self.braking_mask)[0]
         self.db, self.vb, self.gb = self.demand[idx], self.vm[idx], self.gm[idx]
         nb = idx.size
@@ -201,12 +205,13 @@ class _Motion:
             motor_cap = tuple(np.asarray(x, dtype=float) for x in motor_cap)
             for x in (*motor_cap, p_cap):
                 if x is not None:
-                    x.flags.writeable = False
+                    x.setflags(write=False)
             hit = self._capacity[key] = (cap, motor_cap, p_cap)  # the capacity object held: its id stays unique
         return hit[1], hit[2]
 
 
 _MOTIONS: dict = {}
+_LOAD_FIELDS = tuple(f.name for f in dataclasses.fields(BrakingLoads))
 _FLAG_PARS: dict = {}  # (ids of a car, its regulation, a stability range) -> (the car, the regulation, the vector)
 
 
@@ -252,7 +257,7 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
             return motion
     t_own, v_own, g_own = (np.array(x, dtype=float) for x in (t, v, g))
     for x in (t_own, v_own, g_own):
-        x.flags.writeable = False
+        x.setflags(write=False)
     motion = _Motion(problem, model, t_own, v_own, g_own, mu)
     _MOTIONS[key] = (objects, (t_own, v_own, g_own), motion)
     while len(_MOTIONS) > 1 and (len(_MOTIONS) > _CACHE_SIZE

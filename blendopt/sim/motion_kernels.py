@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from blendopt.sim.trace_kernels import unit_power
+
 # vehicle parameter vector (vehicle_parameters): indices
 _M, _G, _W, _A, _B, _H, _L, _HALF_RHO, _CX, _S, _HD, _CZS, _SHARE, _CD, _F0, _K, _CZ = range(17)
 
@@ -127,7 +129,8 @@ def _traction_limit(v, u):
 
 
 def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, demand, traction, tr_f, tr_r, tr_lim,
-                     unmet_motor, delivered, decel_g, braking, road):
+                     unmet_motor, delivered, decel_g, braking, road, has_f, power_f, sp_f, tq_f, eta_f, has_r,
+                     power_r, sp_r, tq_r, eta_r, p_trac):
     """Per interval of a speed trace: wheel force, braking / traction parts and the traction the motors take.
 
     Parameters
@@ -144,6 +147,10 @@ def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, demand,
         proportion to the axles' limits and capped by them [N], the total limit [N], whether the demand exceeds
         it, the traction delivered [N], the demanded deceleration [g] while braking, the braking flag and the
         road load [N].
+    has_f, power_f, sp_f, tq_f, eta_f, has_r, power_r, sp_r, tq_r, eta_r
+        Whether each axle has a unit, and its :func:`blendopt.sim.trace_kernels.unit_power` parameters and map.
+    p_trac : ndarray
+        Output: the traction's DC power [W], the axles' units summed (an axle without one adds nothing).
     """
     m, gg = p[_M], p[_G]
     for k in range(dt.shape[0]):
@@ -172,6 +179,18 @@ def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, demand,
         tr_lim[k] = total
         unmet_motor[k] = tr > total * (1 + 1e-9)
         delivered[k] = min(tr, total)
+    n = dt.shape[0]
+    part = np.empty(n)
+    for k in range(n):
+        p_trac[k] = 0.0
+    if has_f:
+        unit_power(tr_f, vm, power_f, sp_f, tq_f, eta_f, part)
+        for k in range(n):
+            p_trac[k] = part[k]
+    if has_r:
+        unit_power(tr_r, vm, power_r, sp_r, tq_r, eta_r, part)
+        for k in range(n):
+            p_trac[k] = part[k] if not has_f else p_trac[k] + part[k]
 
 
 def braking_point_loads(db, vb, gb, road_b, mu, p, cos_b, sin_b, decel, fz1, fz2, ideal, met, unmet, grip1, grip2):
