@@ -302,9 +302,16 @@ class Strategy(ABC):
         rate = demand / weight
         v = np.asarray(speed_mps, dtype=float)
         grade = np.asarray(grade_rad, dtype=float)
+        shape = demand.shape
+        kernel = type(self).__dict__.get("split_kernel")  # the class's own (a subclass without one: numpy)
+        if (kernel is not None and loads is not None and capacity is not None and demand.ndim == 1
+                and demand.size > 16 and v.shape == shape and grade.shape == shape and jit.enabled()):
+            cap_front, cap_rear = (np.asarray(x, float) for x in capacity)
+            if cap_front.shape == shape and cap_rear.shape == shape:
+                # the simulator's points: the same split and ABS/EBD layer compiled (blendopt.strategies.kernels)
+                return self._split_compiled(kernel, demand, rate, _full(mu, shape), cap_front, cap_rear, loads)
         road = self.model.road_load_n(v, grade) if loads is None else loads.road_n
         decel = (demand + road) / weight
-        shape = demand.shape
         if loads is not None and v.shape == shape and grade.shape == shape and decel.shape == shape:
             # the simulator's points: every array already has the points' shape (no broadcast or copies)
             point = OperatingPoint(decel, v, _full(soc, shape), _full(mu, shape), grade, rate, loads)
@@ -312,24 +319,22 @@ class Strategy(ABC):
             point = OperatingPoint.of(decel, v, soc, mu, grade, rate, loads)
             demand = np.broadcast_to(demand, point.rate.shape).astype(float)
         cap_front, cap_rear = self.capacity(point.speed_mps, point.soc) if capacity is None else capacity
-        cap_front, cap_rear = np.asarray(cap_front, float), np.asarray(cap_rear, float)
-        kernel = type(self).__dict__.get("split_kernel")  # the class's own (a subclass without one: numpy)
-        if (kernel is not None and loads is not None and demand.ndim == 1 and demand.size > 16
-                and cap_front.shape == shape and cap_rear.shape == shape and jit.enabled()):
-            # the simulator's points: the same split and ABS/EBD layer compiled (blendopt.strategies.kernels)
-            c = np.ascontiguousarray
-            own = np.empty((4, *shape))
-            demand = c(demand)
-            jit.compile_kernel(kernel, strategy_kernels.HELPERS)(
-                demand, c(point.rate), c(point.mu), loads.ideal_share, loads.front_load_n, loads.rear_load_n,
-                c(cap_front), c(cap_rear), self.split_kernel_parameters(), *own)
-            out, grip = np.empty((5, *shape)), np.empty(shape, dtype=bool)
-            jit.compile_kernel(grip_layer)(demand, loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n,
-                                           *own, *out[:4], grip, out[4])
-            return BrakeSplit(*out[:4], grip, out[4])
-        else:
-            own = self._split(point, demand, cap_front, cap_rear)
+        own = self._split(point, demand, np.asarray(cap_front, float), np.asarray(cap_rear, float))
         return enforce_grip(self.model, own, demand, point.mu, point.speed_mps, point.grade_rad, loads)
+
+    def _split_compiled(self, kernel, demand, rate, mu, cap_front, cap_rear, loads: BrakingLoads) -> BrakeSplit:
+        """:attr:`split_kernel` then the ABS/EBD layer's loop (:func:`enforce_grip` on floats) at 1-D points."""
+        c = np.ascontiguousarray
+        shape = demand.shape
+        own = np.empty((4, *shape))
+        demand = c(demand)
+        jit.compile_kernel(kernel, strategy_kernels.HELPERS)(
+            demand, c(rate), c(mu), loads.ideal_share, loads.front_load_n, loads.rear_load_n, c(cap_front),
+            c(cap_rear), self.split_kernel_parameters(), *own)
+        out, grip = np.empty((5, *shape)), np.empty(shape, dtype=bool)
+        jit.compile_kernel(grip_layer)(demand, loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n,
+                                       *own, *out[:4], grip, out[4])
+        return BrakeSplit(*out[:4], grip, out[4])
 
     @abstractmethod
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
