@@ -39,19 +39,34 @@ def compile_kernel(func, helpers: dict | None = None):
     """``func`` compiled (once), with the helper functions ``helpers`` (name -> function) compiled and bound.
 
     Helpers are compiled in their order, each seeing the ones before it (list a helper after those
-    it calls). For callers that checked :func:`enabled`.
+    it calls). The helpers of one ``helpers`` dict are compiled once and shared by every kernel bound
+    to it (numba compiles each for its argument types once, and LLVM inlines the small ones into
+    their callers). For callers that checked :func:`enabled`.
     """
     hit = _COMPILED.get(id(func))
     if hit is not None and hit[0] is func:
         return hit[1]
     import numba
 
-    glb = {"math": math}
-    for name, f in (helpers or {}).items():
-        glb[name] = numba.njit(inline="always", **OPTIONS)(_bound(f, glb))  # inlined: no refcounted array call
-    out = numba.njit(**OPTIONS)(_bound(func, glb))
+    out = numba.njit(**OPTIONS)(_bound(func, _helper_globals(helpers or {})))
     _COMPILED[id(func)] = (func, out)
     return out
+
+
+_HELPER_GLOBALS: dict = {}  # id of a helpers dict -> (the dict, its names bound to compiled helpers)
+
+
+def _helper_globals(helpers: dict) -> dict:
+    hit = _HELPER_GLOBALS.get(id(helpers))
+    if hit is not None and hit[0] is helpers and len(hit[1]) == len(helpers) + 1:
+        return hit[1]
+    import numba
+
+    glb = {"math": math}
+    for name, f in helpers.items():
+        glb[name] = numba.njit(**OPTIONS)(_bound(f, glb))
+    _HELPER_GLOBALS[id(helpers)] = (helpers, glb)
+    return glb
 
 
 def _bound(func, glb: dict):
