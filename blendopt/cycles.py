@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -79,6 +79,11 @@ class Cycle:
             if ay.shape != self.time_s.shape or not np.all(np.isfinite(ay)) or np.any(np.abs(ay) > 100.0):
                 raise ProblemError(self.name, "lateral acceleration",
                                    "expected one finite lateral acceleration per sample within +-100 m/s^2")
+
+    def __setstate__(self, state) -> None:
+        # unpickled arrays come back writeable: the cycle's own read-only copies again (dataclass' getstate order)
+        for f, value in zip(fields(self), state, strict=True):
+            object.__setattr__(self, f.name, _frozen(value) if isinstance(value, np.ndarray) else value)
 
     @property
     def duration_s(self) -> float:

@@ -6,6 +6,7 @@ acts: grade, downforce, a grip-limited demand, ECE and stability events, a batte
 """
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -156,6 +157,9 @@ def test_a_cycle_keeps_its_own_read_only_copy():
     with pytest.raises(ValueError):
         cyc.speed_mps[3] = 1.0
     assert cyc.grade() is cyc.grade() and not cyc.grade().flags.writeable
+    back = pickle.loads(pickle.dumps(cyc))  # a sweep's workers get cycles pickled: still read-only
+    assert not back.speed_mps.flags.writeable and not back.time_s.flags.writeable
+    np.testing.assert_array_equal(back.speed_mps, cyc.speed_mps)
 
 
 @pytest.mark.parametrize("name", ["parallel", "parallel_basic"])
