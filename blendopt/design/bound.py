@@ -196,18 +196,14 @@ class CycleDemand:
 def traction_dc_power_w(powertrain, traction_n, speed_mps):
     """DC power [W] of the motors for a traction force [N] at speeds [m/s].
 
-    The force is shared between the axles in proportion to their traction
-    limits and capped by them, as the simulator does (sim.simulate._traction_split).
+    The force is shared between the axles as the simulator shares it
+    (:func:`blendopt.physics.powertrain.traction_split_n`).
     """
     v = np.asarray(speed_mps, dtype=float)
     f = np.asarray(traction_n, dtype=float)
     if powertrain is None:
         return np.zeros_like(f)
-    lim_f = ptm.traction_force_limit_n(powertrain, "front", v)
-    lim_r = ptm.traction_force_limit_n(powertrain, "rear", v)
-    total = lim_f + lim_r
-    share = np.where(total > 0, lim_f / np.where(total > 0, total, 1.0), 0.5)
-    tr_f, tr_r = np.minimum(f * share, lim_f), np.minimum(f * (1 - share), lim_r)
+    tr_f, tr_r, _ = ptm.traction_split_n(powertrain, f, v)
     return ptm.axle_electrical_power_w(powertrain, "front", tr_f, v) + ptm.axle_electrical_power_w(powertrain, "rear", tr_r, v)
 
 

@@ -206,6 +206,20 @@ def axle_electrical_power_w(pt: Powertrain, axle: str, tyre_force_n, speed_mps):
     return power
 
 
+def traction_split_n(pt: Powertrain, traction_n, speed_mps):
+    """Traction force per axle [N]: shared in proportion to the axles' traction limits and capped by them.
+
+    Returns (front_n, rear_n, total_limit_n); half each where neither axle has a limit.
+    """
+    v = np.asarray(speed_mps, dtype=float)
+    f = np.asarray(traction_n, dtype=float)
+    lim_f = traction_force_limit_n(pt, "front", v)
+    lim_r = traction_force_limit_n(pt, "rear", v)
+    total = lim_f + lim_r
+    share_f = np.where(total > 0, lim_f / np.where(total > 0, total, 1.0), 0.5)
+    return np.minimum(f * share_f, lim_f), np.minimum(f * (1 - share_f), lim_r), total
+
+
 def regen_fade_speeds_mps(pt: Powertrain) -> tuple[float, float]:
     """(fade start, cut-off) vehicle speeds [m/s] of the regen fade, over all units.
 

@@ -23,19 +23,6 @@ _CACHE_SIZE = 6  # prepared motions kept (each holds ~30 arrays of the trace's l
 _CACHE_SAMPLES = 200_000  # ... and at most about this many samples in all (~50 MB; the newest is always kept)
 
 
-def _traction_split(problem, force_n, v):
-    """Traction force per driven axle, shared in proportion to the axles' limits and capped by them.
-
-    Returns (front_n, rear_n, total_limit_n).
-    """
-    pt = problem.powertrain
-    lim_f = ptm.traction_force_limit_n(pt, "front", v)
-    lim_r = ptm.traction_force_limit_n(pt, "rear", v)
-    total = lim_f + lim_r
-    share_f = np.where(total > 0, lim_f / np.where(total > 0, total, 1.0), 0.5)
-    return np.minimum(force_n * share_f, lim_f), np.minimum(force_n * (1 - share_f), lim_r), total
-
-
 def _axle_power_w(pt, axle, force_n, v):
     """DC power [W] of an axle's units for signed tyre forces [N] at speeds [m/s].
 
@@ -123,7 +110,7 @@ class _Motion:
         n = self.n
         pt = problem.powertrain
         if pt is not None:
-            tr_f, tr_r, self.tr_lim = _traction_split(problem, self.traction, self.vm)
+            tr_f, tr_r, self.tr_lim = ptm.traction_split_n(pt, self.traction, self.vm)
             self.unmet_motor = self.traction > self.tr_lim * (1 + 1e-9)
             self.p_trac = _axle_power_w(pt, "front", tr_f, self.vm) + _axle_power_w(pt, "rear", tr_r, self.vm)
             self.delivered = np.minimum(self.traction, self.tr_lim)

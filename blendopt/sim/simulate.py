@@ -25,19 +25,7 @@ from blendopt.physics import powertrain as ptm
 from blendopt.physics.limits import RegenLimits
 from blendopt.sim import kernels
 from blendopt.sim.kpis import _trace_sums, _trace_sums_numpy, kpis  # noqa: F401
-from blendopt.sim.motion import (  # noqa: F401  (the preparation; tests and benchmarks reach it here)
-    _BY_IDENTITY,
-    _MOTIONS,
-    _UNIT_PARS,
-    _axle_power_w,
-    _has_units,
-    _Motion,
-    _prepared,
-    _regen_dc_w,
-    _traction_split,
-    _unit_plan,
-    clear_cache,
-)
+from blendopt.sim.motion import _has_units, _Motion, _prepared, _regen_dc_w, _unit_plan, clear_cache  # noqa: F401
 from blendopt.sim.results import SimResult, Trace
 from blendopt.strategies import Strategy, make_strategy
 
@@ -101,6 +89,21 @@ def _braking_trace(problem, strategy: Strategy, m: _Motion, forces, unmet_b, gri
     return (*out, flags)
 
 
+def _trace(m: _Motion, model, forces, p_motor, battery_power, current, volt, soc, flags, pedal, unmet_traction,
+           unmet_braking, limited, empty, delivered, reference_speed_mps) -> Trace:
+    """The :class:`Trace` of a motion with a strategy's forces (friction front, rear, regen front, rear) and battery."""
+    ff, fr, rf, rr = forces
+    return Trace(
+        time_s=m.t, speed_mps=m.v, dt_s=m.dt, v_mid_mps=m.vm, accel_mps2=m.a, wheel_force_n=m.force,
+        decel_demand_g=m.decel_g, friction_front_n=ff, friction_rear_n=fr, regen_front_n=rf, regen_rear_n=rr,
+        traction_n=m.traction, motor_dc_power_w=p_motor, battery_power_w=battery_power, current_a=current,
+        voltage_v=volt, soc=soc, grip_flag=flags[0], ece_flag=flags[1], stability_flag=flags[2],
+        pedal_compensation_g=pedal, unmet_traction=unmet_traction, grade_rad=m.gm, unmet_braking_n=unmet_braking,
+        battery_limited=limited, battery_empty=empty, traction_delivered_n=delivered, mass_kg=model.mass_kg,
+        reference_speed_mps=reference_speed_mps,
+    )
+
+
 def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, settings: SimulationParams,
                     reference_speed_mps=None, lateral_mps2=None, sums_out: list | None = None) -> Trace:
     """Forces, powers, battery and flags for a given speed trace (both modes end here).
@@ -121,7 +124,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     model = strategy.model
     mu = settings.road_grip
     m = _prepared(problem, model, time_s, speed_mps, grade_rad, mu)
-    t, v, dt, vm, a, force, gm = m.t, m.v, m.dt, m.vm, m.a, m.force, m.gm
+    v, dt, vm, force = m.v, m.dt, m.vm, m.force
     traction, n = m.traction, m.n
     pt = problem.powertrain
     battery = problem.battery
@@ -184,30 +187,21 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         if fused_k < 0:
             if sums_out is not None:
                 sums_out.append((sums.tolist(), counts.tolist()))
-            return Trace(
-                time_s=t, speed_mps=v, dt_s=dt, v_mid_mps=vm, accel_mps2=a, wheel_force_n=force,
-                decel_demand_g=m.decel_g, friction_front_n=ff, friction_rear_n=fr, regen_front_n=rf,
-                regen_rear_n=rr, traction_n=traction, motor_dc_power_w=p_motor, battery_power_w=battery_power,
-                current_a=current, voltage_v=volt, soc=soc, grip_flag=flags[0], ece_flag=flags[1],
-                stability_flag=flags[2], pedal_compensation_g=pedal, unmet_traction=unmet_tr, grade_rad=gm,
-                unmet_braking_n=unmet_braking, battery_limited=limited, battery_empty=empty,
-                traction_delivered_n=delivered, mass_kg=model.mass_kg, reference_speed_mps=reference_speed_mps,
-            )
+            return _trace(m, model, (ff, fr, rf, rr), p_motor, battery_power, current, volt, soc, flags, pedal,
+                          unmet_tr, unmet_braking, limited, empty, delivered, reference_speed_mps)
         # a battery-bound interval: the inputs and the recursion up to it are written; re-split from there
-    else:
+    else:  # the battery's inputs from the split (the compiled chain above wrote its own)
         p_regen0 = _regen_dc_w(pt, forces0[2], forces0[3], vb)
-    if fused_k is not None:
-        pass  # its inputs are written
-    elif battery is not None and jit:
-        p_base, p_regen, p_cap = np.empty(n), np.empty(n), np.empty(n)
-        has_cap = np.empty(n, dtype=bool)
-        kernels.compiled("battery_inputs")(idx, p_regen0, p_cap0 if battery_limited_capacity else p_regen0,
-                                           battery_limited_capacity, p_trac, float(aux), p_base, p_regen, p_cap,
-                                           has_cap)
-    else:
-        p_base = p_trac + aux
-        p_regen = np.zeros(n)
-        p_regen[idx] = p_regen0
+        if battery is not None and jit:
+            p_base, p_regen, p_cap = np.empty(n), np.empty(n), np.empty(n)
+            has_cap = np.empty(n, dtype=bool)
+            kernels.compiled("battery_inputs")(idx, p_regen0, p_cap0 if battery_limited_capacity else p_regen0,
+                                               battery_limited_capacity, p_trac, float(aux), p_base, p_regen, p_cap,
+                                               has_cap)
+        else:
+            p_base = p_trac + aux
+            p_regen = np.zeros(n)
+            p_regen[idx] = p_regen0
     if battery is None:
         soc = np.full(n + 1, soc0)
         p_batt = p_base + p_regen
@@ -305,19 +299,11 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         else:
             empty = np.zeros(n, dtype=bool)
 
-    decel_g = m.decel_g
     pedal = np.zeros(n)
     if hasattr(strategy, "pedal_compensation_g"):
         pedal[idx] = strategy.pedal_compensation_g(db / model.weight_n, ffb + frb)
-    return Trace(
-        time_s=t, speed_mps=v, dt_s=dt, v_mid_mps=vm, accel_mps2=a, wheel_force_n=force, decel_demand_g=decel_g,
-        friction_front_n=ff, friction_rear_n=fr, regen_front_n=rf, regen_rear_n=rr, traction_n=traction,
-        motor_dc_power_w=p_motor, battery_power_w=battery_power, current_a=current, voltage_v=volt, soc=soc,
-        grip_flag=flags[0], ece_flag=flags[1], stability_flag=flags[2],
-        pedal_compensation_g=pedal, unmet_traction=unmet_motor | limited, grade_rad=gm,
-        unmet_braking_n=unmet_braking, battery_limited=limited, battery_empty=empty, traction_delivered_n=delivered,
-        mass_kg=model.mass_kg, reference_speed_mps=reference_speed_mps,
-    )
+    return _trace(m, model, (ff, fr, rf, rr), p_motor, battery_power, current, volt, soc, flags, pedal,
+                  unmet_motor | limited, unmet_braking, limited, empty, delivered, reference_speed_mps)
 
 
 # ---------------------------------------------------------------------------

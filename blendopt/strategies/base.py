@@ -178,12 +178,7 @@ def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps
     if demand.ndim == 1 and demand.size > 16 and all(np.shape(x) == demand.shape for x in arrays) \
             and jit.enabled():
         # the simulator's points: compiled (blendopt.strategies.kernels, these formulas on floats)
-
-        c = np.ascontiguousarray
-        out = [np.empty(demand.shape) for _ in range(4)]
-        grip, short = np.empty(demand.shape, dtype=bool), np.empty(demand.shape)
-        jit.compile_kernel(grip_layer)(*(c(x, dtype=float) for x in arrays), *out, grip, short)
-        return BrakeSplit(*out, grip, short)
+        return _grip_layer_compiled(*arrays)
     f1, f2 = split.front_n, split.rear_n
     tol = 1e-9 * np.maximum(demand, 1.0)
     short = unmet > tol
@@ -204,6 +199,15 @@ def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps
     regen1 = np.where(over1, 0.0, np.minimum(split.regen_front_n, new1))
     regen2 = np.where(over2, 0.0, np.minimum(split.regen_rear_n, new2))
     return BrakeSplit(new1 - regen1, new2 - regen2, regen1, regen2, over1 | over2, unmet)
+
+
+def _grip_layer_compiled(demand, met, unmet, lim1, lim2, ff, fr, rf, rr) -> BrakeSplit:
+    """:func:`enforce_grip` through :func:`blendopt.strategies.kernels.grip_layer` on 1-D arrays of one shape."""
+    c = np.ascontiguousarray
+    out, grip = np.empty((5, *demand.shape)), np.empty(demand.shape, dtype=bool)
+    jit.compile_kernel(grip_layer)(*(c(x, dtype=float) for x in (demand, met, unmet, lim1, lim2, ff, fr, rf, rr)),
+                                   *out[:4], grip, out[4])
+    return BrakeSplit(*out[:4], grip, out[4])
 
 
 def _full(x, shape) -> np.ndarray:
@@ -325,16 +329,12 @@ class Strategy(ABC):
     def _split_compiled(self, kernel, demand, rate, mu, cap_front, cap_rear, loads: BrakingLoads) -> BrakeSplit:
         """:attr:`split_kernel` then the ABS/EBD layer's loop (:func:`enforce_grip` on floats) at 1-D points."""
         c = np.ascontiguousarray
-        shape = demand.shape
-        own = np.empty((4, *shape))
+        own = np.empty((4, *demand.shape))
         demand = c(demand)
         jit.compile_kernel(kernel, strategy_kernels.HELPERS)(
             demand, c(rate), c(mu), loads.ideal_share, loads.front_load_n, loads.rear_load_n, c(cap_front),
             c(cap_rear), self.split_kernel_parameters(), *own)
-        out, grip = np.empty((5, *shape)), np.empty(shape, dtype=bool)
-        jit.compile_kernel(grip_layer)(demand, loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n,
-                                       *own, *out[:4], grip, out[4])
-        return BrakeSplit(*out[:4], grip, out[4])
+        return _grip_layer_compiled(demand, loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n, *own)
 
     @abstractmethod
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:

@@ -135,3 +135,16 @@ def test_problem_and_strategy_pickle(urban):
     s2 = pickle.loads(pickle.dumps(s))
     assert float(s2.split(0.3, 20.0, 0.5, 1.0).regen_n) == float(s.split(0.3, 20.0, 0.5, 1.0).regen_n)
     assert pickle.loads(pickle.dumps(urban)).brakes == urban.brakes
+
+
+def test_traction_split_shares_by_the_axles_limits_and_caps_there(monkeypatch):
+    """Limits 3000 N front and 1000 N rear: a 2000 N demand splits 1500 / 500 (their 3:1 ratio), 6000 N is
+    capped at 3000 / 1000; with no motor anywhere both shares are capped at 0."""
+    from blendopt.physics import powertrain as ptm
+
+    limits = {"front": np.array([3000.0, 3000.0, 0.0]), "rear": np.array([1000.0, 1000.0, 0.0])}
+    monkeypatch.setattr(ptm, "traction_force_limit_n", lambda pt, axle, v: limits[axle])
+    f, r, total = ptm.traction_split_n(None, np.array([2000.0, 6000.0, 500.0]), np.zeros(3))
+    np.testing.assert_allclose(f, [1500.0, 3000.0, 0.0])
+    np.testing.assert_allclose(r, [500.0, 1000.0, 0.0])
+    np.testing.assert_allclose(total, [4000.0, 4000.0, 0.0])
