@@ -20,10 +20,16 @@ _HAVE_NUMBA: bool | None = None  # whether numba imports (found out once)
 _COMPILED: dict = {}  # id of the Python function -> (the function, its compiled version)
 
 
+# BLENDOPT_NO_JIT looked up in the environment's own mapping (os.environ.get encodes the key at every call,
+# a microsecond: the simulator asks a few times per run)
+_ENV = getattr(os.environ, "_data", None)
+_KEY = os.environ.encodekey("BLENDOPT_NO_JIT") if _ENV is not None and hasattr(os.environ, "encodekey") else None
+
+
 def enabled() -> bool:
-    """Whether compiled kernels are used (numba importable and BLENDOPT_NO_JIT unset)."""
+    """Whether compiled kernels are used (numba importable and BLENDOPT_NO_JIT unset, or set empty)."""
     global _HAVE_NUMBA
-    if os.environ.get("BLENDOPT_NO_JIT"):
+    if (_ENV.get(_KEY) if _KEY is not None else os.environ.get("BLENDOPT_NO_JIT")):
         return False
     if _HAVE_NUMBA is None:
         try:

@@ -60,6 +60,8 @@ def _has_units(pt, axle) -> bool:
     return _UNIT_PARS[(id(pt), axle)][2]
 
 
+# a unit_power plan's shapes, for an axle without a unit (the kernels skip it; never written)
+_NO_UNIT = (np.zeros(4), np.zeros(2), np.zeros(2), np.zeros((2, 2)))
 _UNIT_PARS: dict = {}  # (id(powertrain), axle) -> (the powertrain, its unit_power plan or None, whether it has units)
 
 
@@ -98,6 +100,7 @@ class _Motion:
                 value.setflags(write=False)
         self._capacity: dict = {}
         self._pack = None
+        self._plans = None
 
     def _prepare_numpy(self, problem, model, g_samples, mu):
         """The preparation in numpy (the reference; without numba, and for axles with several units)."""
@@ -134,7 +137,7 @@ class _Motion:
          self.delivered, self.decel_g, road) = (np.empty(n) for _ in range(13))
         self.unmet_motor, self.braking_mask = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
         self.p_trac = np.empty(n)
-        dummy = (np.zeros(4), np.zeros(2), np.zeros(2), np.zeros((2, 2)))
+        dummy = _NO_UNIT
         plan_f, plan_r = _unit_plan(pt, "front"), _unit_plan(pt, "rear")
         kernels.compiled("motion_intervals")(self.t, self.v, g, pv, u_f, u_r, self.dt, self.vm, self.a, self.gm,
                                              self.force, self.demand, self.traction, tr_f, tr_r, self.tr_lim,
@@ -148,7 +151,16 @@ class _Motion:
         loads = [road[idx], *(np.empty(nb) for _ in range(8))]
         kernels.compiled("braking_point_loads")(self.db, self.vb, self.gb, loads[0], mu, pv, self.cos_gb,
                                                 self.sin_gb, *loads[1:])
-        self.loads = BrakingLoads(*loads)
+        self.loads = BrakingLoads(*loads, self.db / model.weight_n, np.full(nb, mu))
+
+    def unit_plans(self, pt):
+        """The front and rear axles' :func:`_unit_plan` (None for an axle without a unit), or None when an axle
+        has several units (their power through numpy)."""
+        if self._plans is None or self._plans[0] is not pt:
+            plans = (_unit_plan(pt, "front"), _unit_plan(pt, "rear"))
+            several = any(plan is None and _has_units(pt, a) for plan, a in zip(plans, ("front", "rear"), strict=True))
+            self._plans = (pt, None if several else plans)
+        return self._plans[1]
 
     def pack(self, battery):
         """:func:`blendopt.sim.kernels.pack_parameters` of the problem's battery (computed once)."""
@@ -231,8 +243,8 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
                 return hit[1]
     else:
         fast = None
-    key = (tuple(id(o) for o in objects), model.load_state, float(mu), t.size, hash(t.tobytes()),
-           hash(v.tobytes()), g.shape, hash(g.tobytes()))
+    key = (tuple(id(o) for o in objects), model.load_state, float(mu), t.size, _digest(t), _digest(v), g.shape,
+           _digest(g))
     hit = _MOTIONS.get(key)
     if hit is not None:
         held, (t0, v0, g0), motion = hit
@@ -242,9 +254,12 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
             if fast is not None:
                 _remember(fast, (*objects, t, v, g), motion, key)
             return motion
-    t_own, v_own, g_own = (np.array(x, dtype=float) for x in (t, v, g))
-    for x in (t_own, v_own, g_own):
-        x.setflags(write=False)
+    if fast is not None:  # arrays that cannot change are held as they are
+        t_own, v_own, g_own = t, v, g
+    else:
+        t_own, v_own, g_own = (np.array(x, dtype=float) for x in (t, v, g))
+        for x in (t_own, v_own, g_own):
+            x.setflags(write=False)
     motion = _Motion(problem, model, t_own, v_own, g_own, mu)
     _MOTIONS[key] = (objects, (t_own, v_own, g_own), motion)
     while len(_MOTIONS) > 1 and (len(_MOTIONS) > _CACHE_SIZE
@@ -261,6 +276,22 @@ def _unchanging(x: np.ndarray) -> bool:
 
 
 _BY_IDENTITY: dict = {}  # ids of the objects and arrays -> (those objects, the motion, its key in _MOTIONS)
+_DIGESTS: dict = {}  # id of an array that cannot change -> (the array, the hash of its bytes)
+
+
+def _digest(x: np.ndarray) -> int:
+    """Hash of an array's bytes; computed once for an array that cannot change (a Cycle's, which sweeps over
+    vehicle variants meet again and again), kept across :func:`clear_cache` (it is not a motion)."""
+    if not _unchanging(x):
+        return hash(x.tobytes())
+    hit = _DIGESTS.get(id(x))
+    if hit is not None and hit[0] is x:
+        return hit[1]
+    if len(_DIGESTS) >= 64 or sum(entry[0].size for entry in _DIGESTS.values()) + x.size > _CACHE_SAMPLES:
+        _DIGESTS.clear()  # held arrays: at most 64, and about as many samples as the motions
+    digest = hash(x.tobytes())
+    _DIGESTS[id(x)] = (x, digest)
+    return digest
 
 
 def _remember(fast, held, motion, key) -> None:

@@ -25,7 +25,7 @@ from blendopt.physics import powertrain as ptm
 from blendopt.physics.limits import RegenLimits
 from blendopt.sim import kernels
 from blendopt.sim.kpis import _trace_sums, _trace_sums_numpy, kpis  # noqa: F401
-from blendopt.sim.motion import _has_units, _Motion, _prepared, _regen_dc_w, _unit_plan, clear_cache  # noqa: F401
+from blendopt.sim.motion import _NO_UNIT, _has_units, _Motion, _prepared, _regen_dc_w, _unit_plan, clear_cache  # noqa: F401
 from blendopt.sim.results import SimResult, Trace
 from blendopt.strategies import Strategy, make_strategy
 
@@ -151,11 +151,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     grip_b, unmet_b = grip0, unmet0
     limited = np.zeros(n, dtype=bool)
     jit = kernels.jit_enabled()
-    plans = None
-    if jit and battery is not None and pt is not None:
-        plans = tuple(_unit_plan(pt, a) for a in ("front", "rear"))
-        if any(plan is None and _has_units(pt, a) for plan, a in zip(plans, ("front", "rear"), strict=True)):
-            plans = None  # an axle with several units: its power through numpy
+    plans = m.unit_plans(pt) if jit and battery is not None and pt is not None else None
     fused_k = None
     if plans is not None:
         # the common path: everything after the split in one compiled call (blendopt.sim.kernels.backward_run)
@@ -173,8 +169,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         ff, fr, rf, rr, unmet_braking = (np.empty(n) for _ in range(5))
         flags = np.empty((3, n), dtype=bool)
         sums, counts = np.empty(kernels.N_SUMS), np.empty(4, dtype=np.int64)
-        dummy = (np.zeros(4), np.zeros(2), np.zeros(2), np.zeros((2, 2)))
-        (plan_f, plan_r), c = plans, np.ascontiguousarray
+        (plan_f, plan_r), c, dummy = plans, np.ascontiguousarray, _NO_UNIT
         fused_k = kernels.compiled("backward_run")(
             idx, *(c(f) for f in forces0), c(unmet0), c(grip0), vb, m.loads.road_n, m.cos_gb, m.sin_gb,
             m.flag_parameters(model, problem.regulation, getattr(strategy, "stability_range_g", None)),

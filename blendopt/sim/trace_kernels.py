@@ -53,8 +53,9 @@ def _axis_walk(axis, x, i):
 def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):
     """DC power [W] of one drive unit for signed tyre forces [N] at vehicle speeds [m/s] (fills ``out``).
 
-    The same formulas, in the same order, as
-    :func:`blendopt.physics.powertrain.unit_electrical_power_w`: motor speed and
+    The same formulas as
+    :func:`blendopt.physics.powertrain.unit_electrical_power_w` (divisions by constants as products with
+    their reciprocals, so within a few ulps of it): motor speed and
     torque through the gear (its losses on the motor side in traction, on the
     wheel side in regeneration), the efficiency bilinear on the map's grid with
     the inputs clamped to its edges, P_m/eta in traction and P_m eta in
@@ -74,25 +75,37 @@ def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):
     r, count, gear, eta_t = pars[0], pars[1], pars[2], pars[3]
     to_rpm = 60.0 / (2.0 * math.pi)
     to_radps = 2.0 * math.pi / 60.0
-    s0, s1 = speed_axis[0], speed_axis[speed_axis.shape[0] - 1]
-    t0, t1 = torque_axis[0], torque_axis[torque_axis.shape[0] - 1]
+    ns, nt = speed_axis.shape[0], torque_axis.shape[0]
+    s0, s1 = speed_axis[0], speed_axis[ns - 1]
+    t0, t1 = torque_axis[0], torque_axis[nt - 1]
+    # the divisions by constants as products with their reciprocals (each within an ulp of the quotient;
+    # a division costs the loop as much as the rest of a point)
+    inv_ds, inv_dt = np.empty(ns - 1), np.empty(nt - 1)
+    for q in range(ns - 1):
+        inv_ds[q] = 1.0 / (speed_axis[q + 1] - speed_axis[q])
+    for q in range(nt - 1):
+        inv_dt[q] = 1.0 / (torque_axis[q + 1] - torque_axis[q])
+    rpm_per_mps = gear * to_rpm / r
+    torque_per_n = r / count
+    motor_traction = 1.0 / (gear * eta_t)
+    motor_regen = eta_t / gear
     i = j = 0  # map cells, walked from the last point's (a trace's points are mostly close)
     for k in range(force.shape[0]):
         f = force[k]
-        n_rpm = speed[k] / r * gear * to_rpm
-        wheel_torque = f * r / count
+        n_rpm = speed[k] * rpm_per_mps
+        wheel_torque = f * torque_per_n
         if f >= 0:
-            torque = wheel_torque / (gear * eta_t)
+            torque = wheel_torque * motor_traction
         else:
-            torque = wheel_torque * eta_t / gear
+            torque = wheel_torque * motor_regen
         p_mech = torque * (n_rpm * to_radps)
         x = abs(n_rpm)
         x = min(max(x, s0), s1)
         y = min(max(torque, t0), t1)
         i = _axis_walk(speed_axis, x, i)
         j = _axis_walk(torque_axis, y, j)
-        wi = (x - speed_axis[i]) / (speed_axis[i + 1] - speed_axis[i])
-        wj = (y - torque_axis[j]) / (torque_axis[j + 1] - torque_axis[j])
+        wi = (x - speed_axis[i]) * inv_ds[i]
+        wj = (y - torque_axis[j]) * inv_dt[j]
         e = ((1 - wi) * ((1 - wj) * eta[i, j] + wj * eta[i, j + 1])
              + wi * ((1 - wj) * eta[i + 1, j] + wj * eta[i + 1, j + 1]))
         if p_mech >= 0.0:

@@ -112,6 +112,8 @@ class BrakingLoads:
     unmet_n: np.ndarray  # demand beyond it [N]
     front_grip_n: np.ndarray  # mu F_z of each axle at the deceleration of the met demand [N], >= 0
     rear_grip_n: np.ndarray
+    rate: np.ndarray | None = None  # braking rate the brakes must produce, z = demand / (m g) [-]
+    mu: np.ndarray | None = None  # grip at each point [-]
 
 
 def braking_loads(model: VehicleModel, demand_n, mu, speed_mps, grade_rad=0.0) -> BrakingLoads:
@@ -133,7 +135,8 @@ def braking_loads(model: VehicleModel, demand_n, mu, speed_mps, grade_rad=0.0) -
     else:
         gz1, gz2 = model.axle_loads_n(model.decel_from_brake_force(met, speed_mps, grade_rad), speed_mps, grade_rad)
     return BrakingLoads(road, d, fz1, fz2, fz1 / (fz1 + fz2), met, unmet, np.maximum(mu * gz1, 0.0),
-                        np.maximum(mu * gz2, 0.0))
+                        np.maximum(mu * gz2, 0.0), demand / model.weight_n,
+                        np.ascontiguousarray(np.broadcast_to(mu, np.shape(demand)), dtype=float))
 
 
 def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps, grade_rad=0.0,
@@ -295,25 +298,23 @@ class Strategy(ABC):
         ``capacity`` = (front, rear) regen capacity arrays [N] replaces the
         strategy's own capacity model at these points (the simulator evaluates
         the SoC-independent motor limits once). ``loads`` = :func:`braking_loads` of
-        the same points, when the caller has them (the same numbers, computed once).
+        the same points and grip, when the caller has them (the same numbers, computed once).
         """
         demand = np.asarray(demand_n, dtype=float)
         # finite and >= 0 (the smallest is >= 0 and the sum finite; NaN fails both); the simulator's points
         # (``loads`` given) come from a validated cycle's wheel force, max(-F, 0)
         if loads is None and demand.size and not (demand.min() >= 0 and np.isfinite(demand.sum())):
             raise BlendoptError("demand_n: expected finite brake forces >= 0 [N]")
+        if loads is not None and capacity is not None:
+            # the simulator's points: the class's own split and the ABS/EBD layer compiled, when it has one
+            fast = self._split_compiled(demand, capacity, loads)
+            if fast is not None:
+                return fast
         weight = self.model.weight_n
         rate = demand / weight
         v = np.asarray(speed_mps, dtype=float)
         grade = np.asarray(grade_rad, dtype=float)
         shape = demand.shape
-        kernel = type(self).__dict__.get("split_kernel")  # the class's own (a subclass without one: numpy)
-        if (kernel is not None and loads is not None and capacity is not None and demand.ndim == 1
-                and demand.size > 16 and v.shape == shape and grade.shape == shape and jit.enabled()):
-            cap_front, cap_rear = (np.asarray(x, float) for x in capacity)
-            if cap_front.shape == shape and cap_rear.shape == shape:
-                # the simulator's points: the same split and ABS/EBD layer compiled (blendopt.strategies.kernels)
-                return self._split_compiled(kernel, demand, rate, _full(mu, shape), cap_front, cap_rear, loads)
         road = self.model.road_load_n(v, grade) if loads is None else loads.road_n
         decel = (demand + road) / weight
         if loads is not None and v.shape == shape and grade.shape == shape and decel.shape == shape:
@@ -326,15 +327,30 @@ class Strategy(ABC):
         own = self._split(point, demand, np.asarray(cap_front, float), np.asarray(cap_rear, float))
         return enforce_grip(self.model, own, demand, point.mu, point.speed_mps, point.grade_rad, loads)
 
-    def _split_compiled(self, kernel, demand, rate, mu, cap_front, cap_rear, loads: BrakingLoads) -> BrakeSplit:
-        """:attr:`split_kernel` then the ABS/EBD layer's loop (:func:`enforce_grip` on floats) at 1-D points."""
+    def _split_compiled(self, demand, capacity, loads: BrakingLoads) -> BrakeSplit | None:
+        """:attr:`split_kernel` then the ABS/EBD layer's loop (:func:`enforce_grip` on floats) at 1-D points whose
+        :class:`BrakingLoads` carry their braking rate and grip; None where that does not apply (no compiled
+        loop of this class, other shapes, numba off)."""
+        kernel = type(self).__dict__.get("split_kernel")  # the class's own (a subclass without one: numpy)
+        shape = demand.shape
+        if kernel is None or demand.ndim != 1 or demand.size <= 16 or loads.rate is None:
+            return None
+        cap_front, cap_rear = capacity
+        if (np.shape(cap_front) != shape or np.shape(cap_rear) != shape or loads.rate.shape != shape
+                or loads.mu.shape != shape or not jit.enabled()):
+            return None
         c = np.ascontiguousarray
-        own = np.empty((4, *demand.shape))
         demand = c(demand)
+        n = demand.size
+        own, out, grip = np.empty((4, n)), np.empty((5, n)), np.empty(n, dtype=bool)
+        f1, f2, r1, r2 = own
         jit.compile_kernel(kernel, strategy_kernels.HELPERS)(
-            demand, c(rate), c(mu), loads.ideal_share, loads.front_load_n, loads.rear_load_n, c(cap_front),
-            c(cap_rear), self.split_kernel_parameters(), *own)
-        return _grip_layer_compiled(demand, loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n, *own)
+            demand, loads.rate, loads.mu, loads.ideal_share, loads.front_load_n, loads.rear_load_n,
+            c(cap_front, dtype=float), c(cap_rear, dtype=float), self.split_kernel_parameters(), f1, f2, r1, r2)
+        ff, fr, rf, rr, unmet = out
+        jit.compile_kernel(grip_layer)(demand, loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n,
+                                       f1, f2, r1, r2, ff, fr, rf, rr, grip, unmet)
+        return BrakeSplit(ff, fr, rf, rr, grip, unmet)
 
     @abstractmethod
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:
