@@ -149,6 +149,10 @@ def trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unme
     [17] largest pedal compensation [g]; [18] its sum over braking intervals; [19] their number;
     [20] distance before the first empty-battery interval [m]. ``counts``: rising edges of the grip, ECE
     and stability flags; [3] the first empty-battery interval (-1: none).
+
+    As the simulator writes a trace, the brakes' forces, the unmet braking, the flags and the pedal
+    compensation are zero (False) where the wheel force is not negative; the loop sums them over the
+    braking intervals only (the same sums as over all, without the exact zeros).
     """
     n = dt.shape[0]
     # local accumulators (a store to ``out`` in every interval would chain the loop through memory)
@@ -164,18 +168,8 @@ def trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unme
         d = dt[k]
         vdt = vm[k] * d
         f = wheel_force[k]
-        if f < 0.0:
-            brake_work += -f * vdt
-            kinetic += 0.5 * mass * (v[k] * v[k] - v[k + 1] * v[k + 1])
-            pedal_sum += pedal[k]
-            n_braking += 1.0
         trac += traction[k] * vdt
-        e_ff += ff[k] * vdt
-        e_fr += fr[k] * vdt
-        e_rf += rf[k] * vdt
-        e_rr += rr[k] * vdt
         unmet_tr_e += (traction[k] - delivered[k]) * vdt
-        unmet_b_e += unmet_b[k] * vdt
         p = p_batt[k]
         if p < 0.0:
             e_in += -p * d
@@ -186,26 +180,42 @@ def trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unme
                 first_empty = k
                 dist_empty = dist
         dist += vdt
-        g, e, s = grip[k], ece[k], stab[k]
-        if g:
-            t_grip += d
-            if not prev_g:
-                c_grip += 1
-        if e:
-            t_ece += d
-            if not prev_e:
-                c_ece += 1
-        if s:
-            t_stab += d
-            if not prev_s:
-                c_stab += 1
-        prev_g, prev_e, prev_s = g, e, s
         if unmet_tr[k]:
             t_unmet_tr += d
-        if unmet_b[k] > 1e-9:
-            t_unmet_b += d
-        if pedal[k] > pmax:
-            pmax = pedal[k]
+        if f < 0.0:
+            # the brakes' sums: their forces, unmet braking, flags and pedal are zero (False) elsewhere, so
+            # summing them here only skips exact zeros (the same sums)
+            brake_work += -f * vdt
+            kinetic += 0.5 * mass * (v[k] * v[k] - v[k + 1] * v[k + 1])
+            pedal_sum += pedal[k]
+            n_braking += 1.0
+            e_ff += ff[k] * vdt
+            e_fr += fr[k] * vdt
+            e_rf += rf[k] * vdt
+            e_rr += rr[k] * vdt
+            unmet_b_e += unmet_b[k] * vdt
+            g, e, s = grip[k], ece[k], stab[k]
+            if g:
+                t_grip += d
+                if not prev_g:
+                    c_grip += 1
+            if e:
+                t_ece += d
+                if not prev_e:
+                    c_ece += 1
+            if s:
+                t_stab += d
+                if not prev_s:
+                    c_stab += 1
+            prev_g, prev_e, prev_s = g, e, s
+            if unmet_b[k] > 1e-9:
+                t_unmet_b += d
+            if pedal[k] > pmax:
+                pmax = pedal[k]
+        else:
+            prev_g, prev_e, prev_s = False, False, False
+            if pmax < 0.0:
+                pmax = 0.0
     out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7] = (brake_work, trac, e_ff, e_fr, e_rf, e_rr,
                                                                       unmet_tr_e, unmet_b_e)
     out[8], out[9], out[10], out[11] = e_in, e_out, dist, kinetic
@@ -223,8 +233,9 @@ def braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, s
                   flags):
     """Scatter the braking points' forces onto the trace and flag grip, ECE R13H and stability (in place).
 
-    The same formulas, in the same order, as the numpy reference in
-    :func:`blendopt.sim.simulate._braking_flags_numpy`: R13H in the regulation's frame
+    The same formulas as the numpy reference in
+    :func:`blendopt.sim.simulate._braking_flags_numpy` (divisions by constants as products with their
+    reciprocals): R13H in the regulation's frame
     (:func:`blendopt.physics.braking.ece_utilisation`, Annex 5 loads at the brakes' rate
     z = (T1 + T2)/(m g)), its stability and minimum-rate rules with a 1e-6 tolerance
     (:func:`~blendopt.physics.braking.ece_violations`), and the stability flag from the
@@ -256,6 +267,9 @@ def braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, s
     s_lo, s_hi, klo, khi, k0, c0, c1 = pars[13], pars[14], pars[15], pars[16], pars[17], pars[18], pars[19]
     r_lo, r_hi = pars[20], pars[21]
     z_hi = c0 + c1 * (khi - k0)
+    # the divisions by constants as products with their reciprocals (each within an ulp of the quotient)
+    inv_w, inv_l, inv_c1, inv_m = 1.0 / w, 1.0 / l, 1.0 / c1, 1.0 / m
+    w_l = w * inv_l
     for j in range(idx.shape[0]):
         k = idx[j]
         f1f, f2f, f1r, f2r = ffb[j], frb[j], rfb[j], rrb[j]
@@ -268,9 +282,9 @@ def braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, s
             flags[0, k], flags[1, k], flags[2, k] = False, False, False
             continue
         # R13H in the regulation's frame
-        z = (front + rear) / w
-        n1 = w * (b + z * h) / l
-        n2 = w * (a - z * h) / l
+        z = (front + rear) * inv_w
+        n1 = w_l * (b + z * h)
+        n2 = w_l * (a - z * h)
         k1 = front / n1 if n1 > 0 else math.inf
         if n2 > 0:
             k2 = rear / n2
@@ -279,20 +293,20 @@ def braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, s
         stab_ece = (z >= s_lo) and (z <= s_hi) and (k2 - k1 > 1e-6)
         rate_ece = False
         if z <= z_hi:
-            allowed = k0 + (z - c0) / c1
+            allowed = k0 + (z - c0) * inv_c1
             if allowed < klo:
                 allowed = klo
             kmax = k1 if k1 >= k2 else k2
             rate_ece = kmax - allowed > 1e-6
         # adhesion utilisation with the loads at the deceleration the forces produce
-        d = (total + road_b[j]) / m
+        d = (total + road_b[j]) * inv_m
         v = vb[j]
         q = half_rho * v * v
         down = q * czs
         moment = q * cx * area * hd
         ca, sa = cos_b[j], sin_b[j]
-        fz1 = (m * g * (b * ca - h * sa) + m * d * h - moment) / l + down * share
-        fz2 = (m * g * (a * ca + h * sa) - m * d * h + moment) / l + down * (1.0 - share)
+        fz1 = (m * g * (b * ca - h * sa) + m * d * h - moment) * inv_l + down * share
+        fz2 = (m * g * (a * ca + h * sa) - m * d * h + moment) * inv_l + down * (1.0 - share)
         stability = (rear / fz2 > front / fz1 + 1e-6) and (z >= r_lo) and (z <= r_hi)
         flags[0, k] = grip_b[j]
         flags[1, k] = stab_ece or rate_ece
