@@ -70,7 +70,8 @@ def _helper_globals(helpers: dict) -> dict:
 
     glb = {"math": math}
     for name, f in helpers.items():
-        glb[name] = numba.njit(**OPTIONS)(_bound(f, glb))
+        options = {**OPTIONS, "inline": "always"} if getattr(f, "inline", False) else OPTIONS
+        glb[name] = numba.njit(**options)(_bound(f, glb))
     _HELPER_GLOBALS[id(helpers)] = (helpers, glb)
     return glb
 

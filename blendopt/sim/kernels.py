@@ -38,6 +38,8 @@ from blendopt.sim.trace_kernels import (  # noqa: F401
     N_SUMS,
     _axis_index,
     _axis_walk,
+    _unit_constants,
+    _unit_power_at,
     _regen_power,
     backward_run,
     braking_trace,
@@ -197,7 +199,8 @@ def kernel(name: str):
 
 
 HELPERS = {"_ocv": _ocv, "_charge_limit": _charge_limit, "_discharge_limit": _discharge_limit, "_current": _current,
-           "_lap_accel": _lap_accel, "_axis_index": _axis_index, "_axis_walk": _axis_walk, **motion_kernels.HELPERS}
+           "_lap_accel": _lap_accel, "_axis_index": _axis_index, "_axis_walk": _axis_walk,
+           "_unit_constants": _unit_constants, "_unit_power_at": _unit_power_at, **motion_kernels.HELPERS}
 # the chain backward_run calls (after the helpers above, which they call)
 HELPERS.update({"unit_power": unit_power, "battery_inputs": battery_inputs, "battery_recursion": battery_recursion,
                 "battery_outputs": battery_outputs, "braking_trace": braking_trace, "trace_sums": trace_sums,

@@ -107,24 +107,23 @@ class _Motion:
         wp = wheel_force(model, self.t, self.v, g_samples)
         self.dt, self.vm, self.a, self.force = wp.dt_s, wp.speed_mps, wp.accel_mps2, wp.force_n
         self.gm = 0.5 * (g_samples[1:] + g_samples[:-1])
-        self.braking_mask = self.force < 0
-        self.demand = np.where(self.braking_mask, -self.force, 0.0)
-        self.traction = np.where(self.braking_mask, 0.0, self.force)
+        braking = self.force < 0
+        demand = np.where(braking, -self.force, 0.0)
+        self.traction = np.where(braking, 0.0, self.force)
         n = self.n
         pt = problem.powertrain
         if pt is not None:
-            tr_f, tr_r, self.tr_lim = ptm.traction_split_n(pt, self.traction, self.vm)
-            self.unmet_motor = self.traction > self.tr_lim * (1 + 1e-9)
+            tr_f, tr_r, tr_lim = ptm.traction_split_n(pt, self.traction, self.vm)
+            self.unmet_motor = self.traction > tr_lim * (1 + 1e-9)
             self.p_trac = _axle_power_w(pt, "front", tr_f, self.vm) + _axle_power_w(pt, "rear", tr_r, self.vm)
-            self.delivered = np.minimum(self.traction, self.tr_lim)
+            self.delivered = np.minimum(self.traction, tr_lim)
         else:
-            self.tr_lim = None
             self.unmet_motor = self.traction > 0
             self.p_trac = np.zeros(n)
             self.delivered = np.zeros(n)
-        self.idx = np.nonzero(self.braking_mask)[0]
-        self.db, self.vb, self.gb = self.demand[self.idx], self.vm[self.idx], self.gm[self.idx]
-        self.decel_g = np.where(self.braking_mask, -self.a / model.g, 0.0)
+        self.idx = np.nonzero(braking)[0]
+        self.db, self.vb, self.gb = demand[self.idx], self.vm[self.idx], self.gm[self.idx]
+        self.decel_g = np.where(braking, -self.a / model.g, 0.0)
         self.loads = braking_loads(model, self.db, mu, self.vb, self.gb)
         self.cos_gb, self.sin_gb = np.cos(self.gb), np.sin(self.gb)
 
@@ -133,25 +132,22 @@ class _Motion:
         n = self.n
         pv = motion_kernels.vehicle_parameters(model)
         u_f, u_r = (motion_kernels.traction_parameters(u[0] if u else None, pt.wheel_radius_m) for u in units)
-        (self.dt, self.vm, self.a, self.gm, self.force, self.demand, self.traction, tr_f, tr_r, self.tr_lim,
-         self.delivered, self.decel_g, road) = (np.empty(n) for _ in range(13))
-        self.unmet_motor, self.braking_mask = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
-        self.p_trac = np.empty(n)
-        dummy = _NO_UNIT
+        (self.dt, self.vm, self.a, self.gm, self.force, self.traction, self.delivered, self.decel_g,
+         self.p_trac) = np.empty((9, n))
+        self.unmet_motor = np.empty(n, dtype=bool)
+        idx = np.empty(n, dtype=np.int64)
         plan_f, plan_r = _unit_plan(pt, "front"), _unit_plan(pt, "rear")
-        kernels.compiled("motion_intervals")(self.t, self.v, g, pv, u_f, u_r, self.dt, self.vm, self.a, self.gm,
-                                             self.force, self.demand, self.traction, tr_f, tr_r, self.tr_lim,
-                                             self.unmet_motor, self.delivered, self.decel_g, self.braking_mask, road,
-                                             plan_f is not None, *(plan_f or dummy), plan_r is not None,
-                                             *(plan_r or dummy), self.p_trac)
-        self.idx = idx = np.nonzero(self.braking_mask)[0]
-        self.db, self.vb, self.gb = self.demand[idx], self.vm[idx], self.gm[idx]
-        nb = idx.size
-        self.cos_gb, self.sin_gb = np.empty(nb), np.empty(nb)
-        loads = [road[idx], *(np.empty(nb) for _ in range(8))]
-        kernels.compiled("braking_point_loads")(self.db, self.vb, self.gb, loads[0], mu, pv, self.cos_gb,
-                                                self.sin_gb, *loads[1:])
-        self.loads = BrakingLoads(*loads, self.db / model.weight_n, np.full(nb, mu))
+        nb = kernels.compiled("motion_intervals")(
+            self.t, self.v, g, pv, u_f, u_r, self.dt, self.vm, self.a, self.gm, self.force, self.traction,
+            self.unmet_motor, self.delivered, self.decel_g, idx, plan_f is not None, *(plan_f or _NO_UNIT),
+            plan_r is not None, *(plan_r or _NO_UNIT), self.p_trac)
+        self.idx = idx = idx[:nb]
+        points = np.empty((14, nb))
+        self.db, self.vb, self.gb, road, self.cos_gb, self.sin_gb = points[:6]
+        loads = points[6:]
+        kernels.compiled("braking_point_loads")(self.force, self.vm, self.gm, idx, mu, pv, self.db, self.vb, self.gb,
+                                                road, self.cos_gb, self.sin_gb, *loads)
+        self.loads = BrakingLoads(road, *loads, self.db / model.weight_n, np.full(nb, mu))
 
     def unit_plans(self, pt):
         """The front and rear axles' :func:`_unit_plan` (None for an axle without a unit), or None when an axle

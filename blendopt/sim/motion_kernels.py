@@ -128,9 +128,8 @@ def _traction_limit(v, u):
     return u[2] * t * u[3] * u[4] / u[1]
 
 
-def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, demand, traction, tr_f, tr_r, tr_lim,
-                     unmet_motor, delivered, decel_g, braking, road, has_f, power_f, sp_f, tq_f, eta_f, has_r,
-                     power_r, sp_r, tq_r, eta_r, p_trac):
+def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, traction, unmet_motor, delivered, decel_g,
+                     idx, has_f, power_f, sp_f, tq_f, eta_f, has_r, power_r, sp_r, tq_r, eta_r, p_trac):
     """Per interval of a speed trace: wheel force, braking / traction parts and the traction the motors take.
 
     Parameters
@@ -141,19 +140,29 @@ def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, demand,
         :func:`vehicle_parameters`.
     unit_f, unit_r : ndarray
         :func:`traction_parameters` of the front and rear axle's unit.
-    dt, vm, acc, gm, force, demand, traction, tr_f, tr_r, tr_lim, unmet_motor, delivered, decel_g, braking, road
+    dt, vm, acc, gm, force, traction, unmet_motor, delivered, decel_g
         Outputs per interval (written in place): length [s], mean speed [m/s], acceleration [m/s^2], mean grade
-        [rad], wheel force [N] (0 standing), brake demand and traction [N], traction per axle, shared in
-        proportion to the axles' limits and capped by them [N], the total limit [N], whether the demand exceeds
-        it, the traction delivered [N], the demanded deceleration [g] while braking, the braking flag and the
-        road load [N].
+        [rad], wheel force [N] (0 standing), traction [N], whether it exceeds the motors' limit (the axles'
+        sum), the traction delivered (the axles' shares in proportion to their limits, each capped there) [N]
+        and the demanded deceleration [g] while braking.
+    idx : ndarray of int
+        Output, as long as the intervals: its first entries (as many as returned) the braking intervals (wheel
+        force < 0), in order.
     has_f, power_f, sp_f, tq_f, eta_f, has_r, power_r, sp_r, tq_r, eta_r
         Whether each axle has a unit, and its :func:`blendopt.sim.trace_kernels.unit_power` parameters and map.
     p_trac : ndarray
         Output: the traction's DC power [W], the axles' units summed (an axle without one adds nothing).
+
+    Returns
+    -------
+    int
+        The number of braking intervals.
     """
     m, gg = p[_M], p[_G]
-    for k in range(dt.shape[0]):
+    n = dt.shape[0]
+    tr_f, tr_r = np.empty(n), np.empty(n)  # the axles' traction (scratch)
+    nb = 0
+    for k in range(n):
         d_t = t[k + 1] - t[k]
         vmk = 0.5 * (v[k + 1] + v[k])
         ak = (v[k + 1] - v[k]) / d_t
@@ -163,10 +172,11 @@ def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, demand,
         else:
             rl = _road_load(vmk, math.cos(gmk), math.sin(gmk), p)
         f = 0.0 if (v[k + 1] == 0.0 and v[k] == 0.0) else m * ak + rl
-        dt[k], vm[k], acc[k], gm[k], force[k], road[k] = d_t, vmk, ak, gmk, f, rl
+        dt[k], vm[k], acc[k], gm[k], force[k] = d_t, vmk, ak, gmk, f
         b = f < 0.0
-        braking[k] = b
-        demand[k] = -f if b else 0.0
+        if b:
+            idx[nb] = k
+            nb += 1
         tr = 0.0 if b else f
         traction[k] = tr
         decel_g[k] = -ak / gg if b else 0.0
@@ -176,39 +186,43 @@ def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, demand,
         share = lim_f / total if total > 0 else 0.5
         tr_f[k] = min(tr * share, lim_f)
         tr_r[k] = min(tr * (1 - share), lim_r)
-        tr_lim[k] = total
         unmet_motor[k] = tr > total * (1 + 1e-9)
         delivered[k] = min(tr, total)
-    n = dt.shape[0]
-    part = np.empty(n)
+    # the traction's DC power: each axle with a unit adds its power at its share (a pass per axle: the map
+    # walk in a loop of its own)
     for k in range(n):
         p_trac[k] = 0.0
     if has_f:
-        unit_power(tr_f, vm, power_f, sp_f, tq_f, eta_f, part)
-        for k in range(n):
-            p_trac[k] = part[k]
+        unit_power(tr_f, vm, power_f, sp_f, tq_f, eta_f, p_trac)
     if has_r:
-        unit_power(tr_r, vm, power_r, sp_r, tq_r, eta_r, part)
+        unit_power(tr_r, vm, power_r, sp_r, tq_r, eta_r, tr_f)
         for k in range(n):
-            p_trac[k] = part[k] if not has_f else p_trac[k] + part[k]
+            p_trac[k] = tr_f[k] if not has_f else p_trac[k] + tr_f[k]
+    return nb
 
 
-def braking_point_loads(db, vb, gb, road_b, mu, p, cos_b, sin_b, decel, fz1, fz2, ideal, met, unmet, grip1, grip2):
+def braking_point_loads(force, vm, gm, idx, mu, p, db, vb, gb, road_b, cos_b, sin_b, decel, fz1, fz2, ideal, met,
+                        unmet, grip1, grip2):
     """:func:`blendopt.strategies.base.braking_loads` at the braking points, one grip ``mu`` [-] (in place).
 
-    Inputs: demand [N], speed [m/s], grade [rad] and road load [N] per point. Outputs: the grade's cosine and
-    sine, the deceleration the demand produces with the road loads [m/s^2], the axle loads there [N], the
-    ideal front share [-], the demand grip can give and the rest [N] (grip capacity: both axles at mu F_z, less
-    where the rear lifts first), and mu F_z of each axle at the deceleration of the met demand (>= 0) [N].
+    Inputs: the intervals' wheel force [N], mean speed [m/s] and grade [rad], and the braking intervals
+    ``idx``. Outputs per braking point: the demand -F [N], speed [m/s], grade [rad], road load [N], the grade's
+    cosine and sine, the deceleration the demand produces with the road loads [m/s^2], the axle loads there [N],
+    the ideal front share [-], the demand grip can give and the rest [N] (grip capacity: both axles at mu F_z,
+    less where the rear lifts first), and mu F_z of each axle at the deceleration of the met demand (>= 0) [N].
     """
     m, h, l = p[_M], p[_H], p[_L]
     mhl = m * h / l
-    for j in range(db.shape[0]):
-        dem, v, rl = db[j], vb[j], road_b[j]
-        if gb[j] == 0.0:
+    for j in range(idx.shape[0]):
+        k = idx[j]
+        dem, v, grade = -force[k], vm[k], gm[k]
+        db[j], vb[j], gb[j] = dem, v, grade
+        if grade == 0.0:  # as motion_intervals: the same road load as the interval's
             ca, sa = 1.0, 0.0
         else:
-            ca, sa = math.cos(gb[j]), math.sin(gb[j])
+            ca, sa = math.cos(grade), math.sin(grade)
+        rl = _road_load(v, ca, sa, p)
+        road_b[j] = rl
         cos_b[j], sin_b[j] = ca, sa
         d = (dem + rl) / m
         f1, f2 = _axle_loads(d, v, ca, sa, p)

@@ -50,6 +50,49 @@ def _axis_walk(axis, x, i):
     return i
 
 
+def _unit_constants(pars, speed_axis, torque_axis):
+    # a unit's constants for _unit_power_at: motor rpm per m/s, wheel torque per tyre force, motor torque per
+    # wheel torque in traction (losses on the motor side) and in regeneration (on the wheel side), the count,
+    # the map's ends and its cells' reciprocal widths (the divisions by constants as products with their
+    # reciprocals, each within an ulp of the quotient: a division costs a point as much as the rest of it)
+    r, count, gear, eta_t = pars[0], pars[1], pars[2], pars[3]
+    ns, nt = speed_axis.shape[0], torque_axis.shape[0]
+    inv_ds, inv_dt = np.empty(ns - 1), np.empty(nt - 1)
+    for q in range(ns - 1):
+        inv_ds[q] = 1.0 / (speed_axis[q + 1] - speed_axis[q])
+    for q in range(nt - 1):
+        inv_dt[q] = 1.0 / (torque_axis[q + 1] - torque_axis[q])
+    return (gear * (60.0 / (2.0 * math.pi)) / r, r / count, 1.0 / (gear * eta_t), eta_t / gear, count,
+            speed_axis[0], speed_axis[ns - 1], torque_axis[0], torque_axis[nt - 1], inv_ds, inv_dt)
+
+
+def _unit_power_at(f, v, c, speed_axis, torque_axis, eta, i, j):
+    # (DC power [W] at tyre force f [N] and vehicle speed v [m/s], the map cells i, j walked from the last)
+    rpm_per_mps, torque_per_n, motor_traction, motor_regen, count, s0, s1, t0, t1, inv_ds, inv_dt = c
+    n_rpm = v * rpm_per_mps
+    wheel_torque = f * torque_per_n
+    if f >= 0:
+        torque = wheel_torque * motor_traction
+    else:
+        torque = wheel_torque * motor_regen
+    p_mech = torque * (n_rpm * (2.0 * math.pi / 60.0))
+    x = abs(n_rpm)
+    x = min(max(x, s0), s1)
+    y = min(max(torque, t0), t1)
+    i = _axis_walk(speed_axis, x, i)
+    j = _axis_walk(torque_axis, y, j)
+    wi = (x - speed_axis[i]) * inv_ds[i]
+    wj = (y - torque_axis[j]) * inv_dt[j]
+    e = ((1 - wi) * ((1 - wj) * eta[i, j] + wj * eta[i, j + 1])
+         + wi * ((1 - wj) * eta[i + 1, j] + wj * eta[i + 1, j + 1]))
+    if p_mech >= 0.0:
+        return count * (p_mech / e), i, j
+    return count * (p_mech * e), i, j
+
+
+_unit_power_at.inline = True  # compiled into its callers (a call with its tuple costs as much as the point)
+
+
 def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):
     """DC power [W] of one drive unit for signed tyre forces [N] at vehicle speeds [m/s] (fills ``out``).
 
@@ -72,46 +115,10 @@ def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):
     out : ndarray
         DC power [W], negative in regeneration.
     """
-    r, count, gear, eta_t = pars[0], pars[1], pars[2], pars[3]
-    to_rpm = 60.0 / (2.0 * math.pi)
-    to_radps = 2.0 * math.pi / 60.0
-    ns, nt = speed_axis.shape[0], torque_axis.shape[0]
-    s0, s1 = speed_axis[0], speed_axis[ns - 1]
-    t0, t1 = torque_axis[0], torque_axis[nt - 1]
-    # the divisions by constants as products with their reciprocals (each within an ulp of the quotient;
-    # a division costs the loop as much as the rest of a point)
-    inv_ds, inv_dt = np.empty(ns - 1), np.empty(nt - 1)
-    for q in range(ns - 1):
-        inv_ds[q] = 1.0 / (speed_axis[q + 1] - speed_axis[q])
-    for q in range(nt - 1):
-        inv_dt[q] = 1.0 / (torque_axis[q + 1] - torque_axis[q])
-    rpm_per_mps = gear * to_rpm / r
-    torque_per_n = r / count
-    motor_traction = 1.0 / (gear * eta_t)
-    motor_regen = eta_t / gear
+    c = _unit_constants(pars, speed_axis, torque_axis)
     i = j = 0  # map cells, walked from the last point's (a trace's points are mostly close)
     for k in range(force.shape[0]):
-        f = force[k]
-        n_rpm = speed[k] * rpm_per_mps
-        wheel_torque = f * torque_per_n
-        if f >= 0:
-            torque = wheel_torque * motor_traction
-        else:
-            torque = wheel_torque * motor_regen
-        p_mech = torque * (n_rpm * to_radps)
-        x = abs(n_rpm)
-        x = min(max(x, s0), s1)
-        y = min(max(torque, t0), t1)
-        i = _axis_walk(speed_axis, x, i)
-        j = _axis_walk(torque_axis, y, j)
-        wi = (x - speed_axis[i]) * inv_ds[i]
-        wj = (y - torque_axis[j]) * inv_dt[j]
-        e = ((1 - wi) * ((1 - wj) * eta[i, j] + wj * eta[i, j + 1])
-             + wi * ((1 - wj) * eta[i + 1, j] + wj * eta[i + 1, j + 1]))
-        if p_mech >= 0.0:
-            out[k] = count * (p_mech / e)
-        else:
-            out[k] = count * (p_mech * e)
+        out[k], i, j = _unit_power_at(force[k], speed[k], c, speed_axis, torque_axis, eta, i, j)
 
 
 def unit_parameters(unit, wheel_radius_m: float) -> np.ndarray:
