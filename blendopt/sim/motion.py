@@ -99,7 +99,6 @@ class _Motion:
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)
         self._capacity: dict = {}
-        self._pack = None
         self._plans = None
 
     def _prepare_numpy(self, problem, model, g_samples, mu):
@@ -130,8 +129,9 @@ class _Motion:
     def _prepare_compiled(self, pt, units, model, g, mu):
         """The preparation through :mod:`blendopt.sim.motion_kernels` (the same formulas on floats)."""
         n = self.n
-        pv = motion_kernels.vehicle_parameters(model)
-        u_f, u_r = (motion_kernels.traction_parameters(u[0] if u else None, pt.wheel_radius_m) for u in units)
+        pv = _parameters(("vehicle", model), lambda: motion_kernels.vehicle_parameters(model))
+        u_f, u_r = _parameters(("traction", pt), lambda: tuple(
+            motion_kernels.traction_parameters(u[0] if u else None, pt.wheel_radius_m) for u in units))
         (self.dt, self.vm, self.a, self.gm, self.force, self.traction, self.delivered, self.decel_g,
          self.p_trac) = np.empty((9, n))
         self.unmet_motor = np.empty(n, dtype=bool)
@@ -142,12 +142,13 @@ class _Motion:
             self.unmet_motor, self.delivered, self.decel_g, idx, plan_f is not None, *(plan_f or _NO_UNIT),
             plan_r is not None, *(plan_r or _NO_UNIT), self.p_trac)
         self.idx = idx = idx[:nb]
-        points = np.empty((14, nb))
+        points = np.empty((16, nb))
         self.db, self.vb, self.gb, road, self.cos_gb, self.sin_gb = points[:6]
         loads = points[6:]
-        kernels.compiled("braking_point_loads")(self.force, self.vm, self.gm, idx, mu, pv, self.db, self.vb, self.gb,
-                                                road, self.cos_gb, self.sin_gb, *loads)
-        self.loads = BrakingLoads(road, *loads, self.db / model.weight_n, np.full(nb, mu))
+        kernels.compiled("braking_point_loads")(self.force, self.vm, self.gm, idx, mu, pv, model.weight_n, self.db,
+                                                self.vb, self.gb, road, self.cos_gb, self.sin_gb, *loads)
+        *loads, rate, mu_b = loads
+        self.loads = BrakingLoads(road, *loads, rate, mu_b)
 
     def unit_plans(self, pt):
         """The front and rear axles' :func:`_unit_plan` (None for an axle without a unit), or None when an axle
@@ -159,22 +160,14 @@ class _Motion:
         return self._plans[1]
 
     def pack(self, battery):
-        """:func:`blendopt.sim.kernels.pack_parameters` of the problem's battery (computed once)."""
-        if self._pack is None:
-            self._pack = kernels.pack_parameters(battery)
-        return self._pack
+        """:func:`blendopt.sim.kernels.pack_parameters` of the problem's battery (kept per battery)."""
+        return _parameters(("pack", battery), lambda: kernels.pack_parameters(battery))
 
     def flag_parameters(self, model, regulation, stability_range_g):
         """:func:`blendopt.sim.kernels.braking_trace_parameters` (kept per car, regulation and range, across
         motions: they do not depend on the trace)."""
-        key = (id(model), id(regulation), stability_range_g)
-        hit = _FLAG_PARS.get(key)
-        if hit is None or hit[0] is not model or hit[1] is not regulation:
-            if len(_FLAG_PARS) > 64:
-                _FLAG_PARS.clear()
-            hit = _FLAG_PARS[key] = (model, regulation,
-                                     kernels.braking_trace_parameters(model, regulation, stability_range_g))
-        return hit[2]
+        return _parameters(("flags", model, regulation, stability_range_g),
+                           lambda: kernels.braking_trace_parameters(model, regulation, stability_range_g))
 
     def capacity(self, cap, soc0):
         """(motor-limited capacity (front, rear) [N] at the braking points, its DC power [W] or None)."""
@@ -207,7 +200,23 @@ class _Motion:
 
 _MOTIONS: dict = {}
 _LOAD_FIELDS = tuple(f.name for f in dataclasses.fields(BrakingLoads))
-_FLAG_PARS: dict = {}  # (ids of a car, its regulation, a stability range) -> (the car, the regulation, the vector)
+_PLAIN = (str, tuple, type(None))  # key entries compared by value
+_PARAMETERS: dict = {}  # ids in a key -> (the key, the kernels' parameters built from its objects)
+
+
+def _parameters(key: tuple, build):
+    """Kernel parameters built from the objects in ``key`` (a car, a battery, a regulation, ...), kept while
+    those same objects are alive in the cache: they depend on the objects, not on a trace (so they outlive
+    :func:`clear_cache`). Parameter objects are not changed in place (a sweep builds new ones)."""
+    ids = tuple(x if isinstance(x, _PLAIN) else id(x) for x in key)
+    hit = _PARAMETERS.get(ids)
+    if hit is not None and all(a is b or isinstance(a, _PLAIN) for a, b in zip(hit[0], key, strict=True)):
+        return hit[1]  # (plain entries are in the dict key itself)
+    if len(_PARAMETERS) > 256:
+        _PARAMETERS.clear()
+    value = build()
+    _PARAMETERS[ids] = (key, value)
+    return value
 
 
 def clear_cache() -> None:
@@ -215,11 +224,12 @@ def clear_cache() -> None:
 
     Strategies simulated on the same cycle share one preparation (wheel force,
     traction power, braking points and loads); after this, the next run prepares
-    its motion again (a cold run, as the benchmarks time it).
+    its motion again (a cold run, as the benchmarks time it). The kernels' parameter vectors, kept per
+    parameter object (car, drive unit, battery), and the hashes of a Cycle's arrays stay: they do not
+    depend on a trace.
     """
     _MOTIONS.clear()
     _BY_IDENTITY.clear()
-    _UNIT_PARS.clear()
 
 
 def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:

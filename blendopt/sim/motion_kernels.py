@@ -201,15 +201,16 @@ def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, tractio
     return nb
 
 
-def braking_point_loads(force, vm, gm, idx, mu, p, db, vb, gb, road_b, cos_b, sin_b, decel, fz1, fz2, ideal, met,
-                        unmet, grip1, grip2):
+def braking_point_loads(force, vm, gm, idx, mu, p, weight, db, vb, gb, road_b, cos_b, sin_b, decel, fz1, fz2, ideal,
+                        met, unmet, grip1, grip2, rate, mu_b):
     """:func:`blendopt.strategies.base.braking_loads` at the braking points, one grip ``mu`` [-] (in place).
 
     Inputs: the intervals' wheel force [N], mean speed [m/s] and grade [rad], and the braking intervals
     ``idx``. Outputs per braking point: the demand -F [N], speed [m/s], grade [rad], road load [N], the grade's
     cosine and sine, the deceleration the demand produces with the road loads [m/s^2], the axle loads there [N],
     the ideal front share [-], the demand grip can give and the rest [N] (grip capacity: both axles at mu F_z,
-    less where the rear lifts first), and mu F_z of each axle at the deceleration of the met demand (>= 0) [N].
+    less where the rear lifts first), mu F_z of each axle at the deceleration of the met demand (>= 0) [N], the
+    braking rate demand / ``weight`` [-] and the grip [-].
     """
     m, h, l = p[_M], p[_H], p[_L]
     mhl = m * h / l
@@ -217,6 +218,7 @@ def braking_point_loads(force, vm, gm, idx, mu, p, db, vb, gb, road_b, cos_b, si
         k = idx[j]
         dem, v, grade = -force[k], vm[k], gm[k]
         db[j], vb[j], gb[j] = dem, v, grade
+        rate[j], mu_b[j] = dem / weight, mu
         if grade == 0.0:  # as motion_intervals: the same road load as the interval's
             ca, sa = 1.0, 0.0
         else:

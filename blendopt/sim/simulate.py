@@ -149,7 +149,6 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     soc0 = settings.initial_soc
     forces = forces0
     grip_b, unmet_b = grip0, unmet0
-    limited = np.zeros(n, dtype=bool)
     jit = kernels.jit_enabled()
     plans = m.unit_plans(pt) if jit and battery is not None and pt is not None else None
     fused_k = None
@@ -159,26 +158,20 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
         if hasattr(strategy, "pedal_compensation_g"):
             pedal[idx] = strategy.pedal_compensation_g(db / model.weight_n, forces0[0] + forces0[1])
         soc_grid, ocv_grid, pars = m.pack(battery)
-        nb = idx.size
-        p_regen0 = np.empty(nb)
-        p_base, p_regen, p_cap, p_batt, current, volt = (np.empty(n) for _ in range(6))
-        has_cap = np.empty(n, dtype=bool)
-        soc = np.empty(n + 1)
-        p_motor, battery_power, delivered = np.empty(n), np.empty(n), np.empty(n)
-        empty, unmet_tr = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
-        ff, fr, rf, rr, unmet_braking = (np.empty(n) for _ in range(5))
-        flags = np.empty((3, n), dtype=bool)
+        p_regen0 = np.empty(idx.size)
+        work, out, bools, soc = np.empty((4, n)), np.empty((10, n)), np.empty((7, n), dtype=bool), np.empty(n + 1)
         sums, counts = np.empty(kernels.N_SUMS), np.empty(4, dtype=np.int64)
-        (plan_f, plan_r), c, dummy = plans, np.ascontiguousarray, _NO_UNIT
+        (plan_f, plan_r), c = plans, np.ascontiguousarray  # (a numpy split may give views)
         fused_k = kernels.compiled("backward_run")(
             idx, *(c(f) for f in forces0), c(unmet0), c(grip0), vb, m.loads.road_n, m.cos_gb, m.sin_gb,
             m.flag_parameters(model, problem.regulation, getattr(strategy, "stability_range_g", None)),
-            plan_f is not None, *(plan_f or dummy), plan_r is not None, *(plan_r or dummy),
+            plan_f is not None, *(plan_f or _NO_UNIT), plan_r is not None, *(plan_r or _NO_UNIT),
             p_cap0 if battery_limited_capacity else p_regen0, battery_limited_capacity, p_trac, float(aux), dt,
             float(soc0), soc_grid, ocv_grid, pars, m.delivered, float(battery.discharge_min_soc), unmet_motor, force,
-            traction, vm, v, pedal, float(model.mass_kg),
-            p_regen0, p_base, p_regen, p_cap, has_cap, soc, p_batt, limited, current, volt,
-            p_motor, battery_power, delivered, empty, ff, fr, rf, rr, unmet_braking, flags, unmet_tr, sums, counts)
+            traction, vm, v, pedal, float(model.mass_kg), p_regen0, work, out, bools, soc, sums, counts)
+        p_base, p_regen, p_cap, p_batt = work
+        ff, fr, rf, rr, unmet_braking, current, volt, p_motor, battery_power, delivered = out
+        flags, (limited, empty, unmet_tr, has_cap) = bools[:3], bools[3:]
         if fused_k < 0:
             if sums_out is not None:
                 sums_out.append((sums.tolist(), counts.tolist()))
@@ -186,6 +179,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
                           unmet_tr, unmet_braking, limited, empty, delivered, reference_speed_mps)
         # a battery-bound interval: the inputs and the recursion up to it are written; re-split from there
     else:  # the battery's inputs from the split (the compiled chain above wrote its own)
+        limited = np.zeros(n, dtype=bool)
         p_regen0 = _regen_dc_w(pt, forces0[2], forces0[3], vb)
         if battery is not None and jit:
             p_base, p_regen, p_cap = np.empty(n), np.empty(n), np.empty(n)

@@ -350,16 +350,27 @@ def _regen_power(rfb, rrb, vb, has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, 
 def backward_run(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, vb, road_b, cos_b, sin_b, flag_pars,
                  has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r,
                  p_cap_b, capped, p_trac, aux, dt, soc0, soc_grid, ocv_grid, bpars, delivered_in, empty_soc,
-                 unmet_motor, wheel_force, traction, vm, v, pedal, mass,
-                 p_regen_b, p_base, p_regen, p_cap, has_cap, soc, p_batt, limited, current, volt,
-                 p_motor, battery_power, delivered, empty, ff, fr, rf, rr, unmet, flags, unmet_tr, sums, counts):
+                 unmet_motor, wheel_force, traction, vm, v, pedal, mass, p_regen_b, work, out, bools, soc, sums,
+                 counts):
     """The regen DC power at the braking points, the battery inputs and recursion, then (when no interval is
     battery-bound) the trace's battery outputs, its braking forces and flags and its KPI sums: the chain of
     :func:`battery_inputs`, :func:`battery_recursion`, :func:`battery_outputs`, :func:`braking_trace` and
     :func:`trace_sums`, whose reference paths the simulator keeps. Returns the recursion's result: -1 when
     every output is written, else the first battery-bound interval (only the inputs, and the recursion up to
     it, are written; the caller re-splits and finishes).
+
+    The outputs over the intervals in three blocks of rows: ``work`` (4, n) the recursion's inputs and its
+    terminal power (p_base, p_regen, p_cap, p_batt [W]); ``out`` (10, n) friction front, rear, regen front,
+    rear, unmet braking [N], current [A], terminal voltage [V], motor DC and battery power [W], traction
+    delivered [N]; ``bools`` (7, n) the grip, ECE and stability flags, battery-limited, empty, unmet traction
+    and has_cap. ``soc`` (n + 1), ``p_regen_b`` at the braking points, ``sums`` and ``counts`` as
+    :func:`trace_sums`.
     """
+    p_base, p_regen, p_cap, p_batt = work[0], work[1], work[2], work[3]
+    ff, fr, rf, rr, unmet, current, volt = out[0], out[1], out[2], out[3], out[4], out[5], out[6]
+    p_motor, battery_power, delivered = out[7], out[8], out[9]
+    flags = bools[0:3]
+    limited, empty, unmet_tr, has_cap = bools[3], bools[4], bools[5], bools[6]
     _regen_power(rfb, rrb, vb, has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r, p_regen_b)
     battery_inputs(idx, p_regen_b, p_cap_b, capped, p_trac, aux, p_base, p_regen, p_cap, has_cap)
     k = battery_recursion(0, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, bpars, soc, p_batt,
