@@ -41,6 +41,17 @@ def enabled() -> bool:
     return _HAVE_NUMBA
 
 
+def inline(func):
+    """Mark a helper to be compiled into its callers (numba ``inline="always"``).
+
+    For the small helpers a loop calls at every point with arrays among their arguments: a compiled call
+    passes each array as a structure and counts its references, which costs more than the helper's own
+    arithmetic (an interpolation on a grid: 45 us -> 20 us for 469 points). The function itself is unchanged.
+    """
+    func._inline = True
+    return func
+
+
 def compile_kernel(func, helpers: dict | None = None):
     """``func`` compiled (once), with the helper functions ``helpers`` (name -> function) compiled and bound.
 
@@ -70,7 +81,7 @@ def _helper_globals(helpers: dict) -> dict:
 
     glb = {"math": math}
     for name, f in helpers.items():
-        options = {**OPTIONS, "inline": "always"} if getattr(f, "inline", False) else OPTIONS
+        options = {**OPTIONS, "inline": "always"} if getattr(f, "_inline", False) else OPTIONS
         glb[name] = numba.njit(**options)(_bound(f, glb))
     _HELPER_GLOBALS[id(helpers)] = (helpers, glb)
     return glb
@@ -81,4 +92,4 @@ def _bound(func, glb: dict):
     return type(func)(func.__code__, {**func.__globals__, **glb}, func.__name__, func.__defaults__, func.__closure__)
 
 
-__all__ = ["OPTIONS", "compile_kernel", "enabled"]
+__all__ = ["OPTIONS", "compile_kernel", "enabled", "inline"]

@@ -10,10 +10,13 @@ import math
 
 import numpy as np
 
+from blendopt import jit
+
 # --------------------------------------------------------------------------------------------------
 # pack formulas on floats (the same as blendopt.physics.battery; tests check they agree)
 
 
+@jit.inline
 def _ocv(s, soc_grid, ocv_grid):
     n = soc_grid.shape[0]
     if s <= soc_grid[0]:
@@ -30,6 +33,7 @@ def _ocv(s, soc_grid, ocv_grid):
     return ocv_grid[lo] + (ocv_grid[hi] - ocv_grid[lo]) * (s - soc_grid[lo]) / (soc_grid[hi] - soc_grid[lo])
 
 
+@jit.inline
 def _charge_limit(s, e, p):
     # p: r, i_ch, v_max, full_below, regen_max, p_ch_max, i_dis, v_min, dmin, p_dis_max, q
     r = p[0]
@@ -42,6 +46,7 @@ def _charge_limit(s, e, p):
     return min((e + r * i) * i, p[5])
 
 
+@jit.inline
 def _discharge_limit(s, e, p):
     if not s > p[8]:
         return 0.0

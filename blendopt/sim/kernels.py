@@ -38,9 +38,9 @@ from blendopt.sim.trace_kernels import (  # noqa: F401
     N_SUMS,
     _axis_index,
     _axis_walk,
+    _regen_power,
     _unit_constants,
     _unit_power_at,
-    _regen_power,
     backward_run,
     braking_trace,
     braking_trace_parameters,
@@ -118,6 +118,7 @@ def driver_loop(vref, aref, cos_g, sin_g, bf, lim_grid, grid_step, pars, v_out):
 # lap simulation (blendopt.sim.lapsim): one forward or backward pass of d(v^2)/ds = 2 a
 
 
+@jit.inline
 def _lap_accel(v, kk, braking, trac, grid_step, pars):
     # pars: m, weight, 1/2 rho Cz S, 1/2 rho Cd S, f0, K, mu
     m, w, cz, cd, f0, kr, mu = pars[0], pars[1], pars[2], pars[3], pars[4], pars[5], pars[6]

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from blendopt import jit
 from blendopt.sim.trace_kernels import unit_power
 
 # vehicle parameter vector (vehicle_parameters): indices
@@ -67,6 +68,7 @@ def regen_parameters(unit, wheel_radius_m: float) -> np.ndarray:
                      m.regen_peak_power_w, m.max_speed_rpm, m.regen_fade_start_rpm, m.regen_cutoff_rpm], dtype=float)
 
 
+@jit.inline
 def _envelope(v, u):
     # a unit's motor speed |n| [rpm] at vehicle speed v and its torque limit min(T_peak, P_peak / omega) [N m],
     # 0 from the speed limit (powertrain.max_torque_nm / max_regen_torque_nm without the fade)
@@ -79,6 +81,7 @@ def _envelope(v, u):
     return n, t
 
 
+@jit.inline
 def _regen_limit(v, u):
     # powertrain.unit_regen_force_limit_n of one unit (0 without one): torque envelope, low-speed fade, gear
     if u[0] == 0.0:
@@ -101,6 +104,7 @@ def regen_limits(vb, unit_f, unit_r, cap_f, cap_r):
         cap_r[j] = _regen_limit(vb[j], unit_r)
 
 
+@jit.inline
 def _road_load(v, ca, sa, p):
     # VehicleModel.road_load_terms: drag + rolling (f0 + K V^2)(W cos a + C_z q) + W sin a, rolling off at standstill
     v2 = v * v
@@ -109,6 +113,7 @@ def _road_load(v, ca, sa, p):
     return p[_CD] * v2 + (p[_F0] + p[_K] * v2) * normal * moving + p[_W] * sa
 
 
+@jit.inline
 def _axle_loads(d, v, ca, sa, p):
     # VehicleModel.axle_loads_n: (F_z1, F_z2) at deceleration d [m/s^2], speed v, grade cos / sin
     m, g, h, l = p[_M], p[_G], p[_H], p[_L]
@@ -120,6 +125,7 @@ def _axle_loads(d, v, ca, sa, p):
     return fz1, fz2
 
 
+@jit.inline
 def _traction_limit(v, u):
     # powertrain.unit_traction_force_limit_n of one unit (0 without one)
     if u[0] == 0.0:

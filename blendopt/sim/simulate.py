@@ -25,7 +25,15 @@ from blendopt.physics import powertrain as ptm
 from blendopt.physics.limits import RegenLimits
 from blendopt.sim import kernels
 from blendopt.sim.kpis import _trace_sums, _trace_sums_numpy, kpis  # noqa: F401
-from blendopt.sim.motion import _NO_UNIT, _has_units, _Motion, _prepared, _regen_dc_w, _unit_plan, clear_cache  # noqa: F401
+from blendopt.sim.motion import (  # noqa: F401
+    _NO_UNIT,
+    _has_units,
+    _Motion,
+    _prepared,
+    _regen_dc_w,
+    _unit_plan,
+    clear_cache,
+)
 from blendopt.sim.results import SimResult, Trace
 from blendopt.strategies import Strategy, make_strategy
 

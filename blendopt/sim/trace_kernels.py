@@ -15,12 +15,14 @@ import math
 
 import numpy as np
 
+from blendopt import jit
 from blendopt.sim.battery_kernels import battery_inputs, battery_outputs, battery_recursion
 
 # --------------------------------------------------------------------------------------------------
 # motor DC power through the efficiency map (blendopt.physics.powertrain.unit_electrical_power_w on floats)
 
 
+@jit.inline
 def _axis_index(axis, x):
     # left node of x on a strictly increasing axis (x already clamped to it), as _bracket in powertrain
     n = axis.shape[0]
@@ -39,6 +41,7 @@ def _axis_index(axis, x):
     return i
 
 
+@jit.inline
 def _axis_walk(axis, x, i):
     # _axis_index(axis, x), walked from cell i: the cell [axis[i], axis[i + 1]) holding x, the first or the
     # last cell beyond the ends (x is clamped to the axis: then its end node's cell)
@@ -66,6 +69,7 @@ def _unit_constants(pars, speed_axis, torque_axis):
             speed_axis[0], speed_axis[ns - 1], torque_axis[0], torque_axis[nt - 1], inv_ds, inv_dt)
 
 
+@jit.inline
 def _unit_power_at(f, v, c, speed_axis, torque_axis, eta, i, j):
     # (DC power [W] at tyre force f [N] and vehicle speed v [m/s], the map cells i, j walked from the last)
     rpm_per_mps, torque_per_n, motor_traction, motor_regen, count, s0, s1, t0, t1, inv_ds, inv_dt = c
@@ -88,9 +92,6 @@ def _unit_power_at(f, v, c, speed_axis, torque_axis, eta, i, j):
     if p_mech >= 0.0:
         return count * (p_mech / e), i, j
     return count * (p_mech * e), i, j
-
-
-_unit_power_at.inline = True  # compiled into its callers (a call with its tuple costs as much as the point)
 
 
 def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):

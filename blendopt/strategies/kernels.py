@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 
+from blendopt import jit
+
 
 def grip_layer(demand, met, unmet, lim1, lim2, ff, fr, rf, rr, off, orr, orf, orrr, grip, unmet_out):
     """:func:`blendopt.strategies.base.enforce_grip` on 1-D arrays, the same formulas in the same order.
@@ -62,6 +64,7 @@ def grip_layer(demand, met, unmet, lim1, lim2, ff, fr, rf, rr, off, orr, orf, or
 
 
 
+@jit.inline
 def _interp_at(x, j, xp, fp):
     # np.interp's value at x once the bracket j (xp[j] <= x < xp[j + 1], or the last node) is known
     n = xp.shape[0]
@@ -76,6 +79,7 @@ def _interp_at(x, j, xp, fp):
     return r
 
 
+@jit.inline
 def interp_uniform(x, xp, fp):
     """``np.interp(x, xp, fp)`` for one x on an evenly spaced, increasing ``xp`` (np.linspace), no bisection."""
     n = xp.shape[0]
@@ -94,6 +98,7 @@ def interp_uniform(x, xp, fp):
     return _interp_at(x, j, xp, fp)
 
 
+@jit.inline
 def interp_sorted(x, xp, fp, start):
     """``np.interp(x, xp[start:], fp[start:])`` for one x on an increasing ``xp``, by bisection."""
     n = xp.shape[0]
@@ -138,6 +143,7 @@ def pedal_compensation(z, need, grid, fmap, start, out):
 # vector, and the four output forces (friction front, rear, regen front, rear) [N].
 
 
+@jit.inline
 def _series_forces(j, d, target, cf, cr, ff, fr, rf, rr):
     # SeriesIdeal._split from the target front force: regen first on each axle, friction makes up the rest
     f1 = min(max(target, 0.0), d)
@@ -154,6 +160,7 @@ def split_friction(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr):
         ff[j], fr[j], rf[j], rr[j] = d[j] * share, d[j] * (1.0 - share), 0.0, 0.0
 
 
+@jit.inline
 def _parallel_forces(j, d, regen, share, front_axle, ff, fr, rf, rr):
     # ReferenceParallel._split: regen on its axle, the rest on the K_b line
     rest = d - regen

@@ -52,6 +52,8 @@ class ReferenceParallel(Strategy):
         zz = np.linspace(0.0, 2.0, 4001)
         self._pedal_grid = zz
         self._friction_map = zz * self.model.weight_n - self.scheduled_regen_n(zz, zz * self.model.weight_n)
+        # the map is inverted on its strictly increasing part (it is flat at zero below the jump-in)
+        self._pedal_start = int(np.searchsorted(self._friction_map, 0.0, side="right")) - 1
 
     def scheduled_regen_n(self, decel_g, demand_n):
         """Regen [N] the blending map asks for at a pedal braking rate [g] and brake demand [N] (Fig. 2.20)."""
@@ -73,14 +75,15 @@ class ReferenceParallel(Strategy):
         """
         z = np.asarray(decel_g, dtype=float)
         need = np.asarray(friction_n, dtype=float)
-        z, need = np.broadcast_arrays(z, need)
-        # invert on the strictly increasing part of the map (it is flat at zero below the jump-in)
-        start = int(np.searchsorted(self._friction_map, 0.0, side="right")) - 1
-        out = np.zeros(z.shape)
+        if z.shape != need.shape:
+            z, need = np.broadcast_arrays(z, need)
+        start = self._pedal_start
+        out = np.empty(z.shape)
         if z.ndim == 1 and z.size > 16 and jit.enabled():  # the simulator's points (the same arithmetic)
             jit.compile_kernel(kernels.pedal_compensation, kernels.HELPERS)(
                 np.ascontiguousarray(z), np.ascontiguousarray(need), self._pedal_grid, self._friction_map, start, out)
             return out
+        out[...] = 0.0
         scheduled = np.interp(z, self._pedal_grid, self._friction_map)
         short = need > scheduled * (1 + 1e-9) + 1e-6
         if short.any():
