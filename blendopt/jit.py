@@ -11,8 +11,10 @@ The simulator's kernels are :mod:`blendopt.sim.kernels`, the ABS/EBD layer's
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
+from pathlib import Path
 
 OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}  # x/0 gives inf or nan, as in numpy
 
@@ -52,6 +54,42 @@ def inline(func):
     return func
 
 
+_KERNEL_FILES = ("jit.py", "sim/kernels.py", "sim/battery_kernels.py", "sim/motion_kernels.py",
+                 "sim/trace_kernels.py", "strategies/kernels.py")  # every file whose functions are compiled
+_CACHE_CHECKED = False
+
+
+def check_cache(package: Path | None = None) -> bool:
+    """Remove the kernels' numba cache files when any kernel file changed since they were written.
+
+    numba keys a cached function by its own source file only: a kernel calling a helper of another
+    file (``backward_run`` the battery recursion, a motion's pass the map's power) would load machine
+    code that no longer matches that helper after an edit. The kernel files are hashed together
+    (:data:`_KERNEL_FILES`); on a new hash their ``__pycache__/*.nbi`` / ``*.nbc`` files go and the
+    kernels recompile. Done once per process, before the first compile; a read-only install (whose
+    files change only together, on reinstalling) is left to numba. Returns whether files were removed.
+    """
+    global _CACHE_CHECKED
+    if _CACHE_CHECKED and package is None:
+        return False
+    _CACHE_CHECKED = True
+    root = package or Path(__file__).parent
+    try:
+        sources = [root / name for name in _KERNEL_FILES]
+        digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources if p.is_file())).hexdigest()
+        marker = root / "__pycache__" / "numba_kernels.sha256"
+        if marker.is_file() and marker.read_text() == digest:
+            return False
+        for folder in {p.parent / "__pycache__" for p in sources}:
+            for stale in [*folder.glob("*.nbi"), *folder.glob("*.nbc")]:
+                stale.unlink(missing_ok=True)
+        marker.parent.mkdir(exist_ok=True)
+        marker.write_text(digest)
+    except OSError:
+        return False
+    return True
+
+
 def compile_kernel(func, helpers: dict | None = None):
     """``func`` compiled (once), with the helper functions ``helpers`` (name -> function) compiled and bound.
 
@@ -65,6 +103,7 @@ def compile_kernel(func, helpers: dict | None = None):
         return hit[1]
     import numba
 
+    check_cache()
     out = numba.njit(**OPTIONS)(_bound(func, _helper_globals(helpers or {})))
     _COMPILED[id(func)] = (func, out)
     return out
@@ -79,6 +118,7 @@ def _helper_globals(helpers: dict) -> dict:
         return hit[1]
     import numba
 
+    check_cache()
     glb = {"math": math}
     for name, f in helpers.items():
         options = {**OPTIONS, "inline": "always"} if getattr(f, "_inline", False) else OPTIONS
@@ -92,4 +132,4 @@ def _bound(func, glb: dict):
     return type(func)(func.__code__, {**func.__globals__, **glb}, func.__name__, func.__defaults__, func.__closure__)
 
 
-__all__ = ["OPTIONS", "compile_kernel", "enabled", "inline"]
+__all__ = ["OPTIONS", "check_cache", "compile_kernel", "enabled", "inline"]

@@ -115,3 +115,32 @@ def test_driver_loop_follows_a_ramp_exactly_without_road_loads(compiled):
     lim_low = np.full(grid.size, 1500.0)
     run(vref, aref, np.ones(n), np.zeros(n), np.full(n, np.inf), lim_low, float(grid[1] - grid[0]), pars, v)
     np.testing.assert_allclose(v[:100], np.minimum(t[:100] * 1.0, 20.0), rtol=0, atol=1e-9)
+
+
+def test_kernel_cache_is_dropped_when_any_kernel_file_changes(tmp_path):
+    """numba keys a cached kernel by its own file only; blendopt.jit.check_cache drops every kernel's cache
+    files when any kernel file changed (a kernel calling another file's helper would keep stale code)."""
+    from blendopt import jit
+
+    root = tmp_path / "pkg"
+    for name in jit._KERNEL_FILES:
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        (root / name).write_text(f"# {name}\n")
+
+    def plant():  # cache files numba would have written beside two of the kernel files
+        files = [root / "sim" / "__pycache__" / "trace_kernels.backward_run-9.py311.nbi",
+                 root / "strategies" / "__pycache__" / "kernels.grip_layer-3.py311.1.nbc"]
+        for f in files:
+            f.parent.mkdir(exist_ok=True)
+            f.write_bytes(b"x")
+        return files
+
+    files = plant()
+    assert jit.check_cache(root)  # no record of the sources yet: dropped
+    assert not any(f.exists() for f in files)
+    files = plant()
+    assert not jit.check_cache(root)  # unchanged sources: kept
+    assert all(f.exists() for f in files)
+    (root / "strategies" / "kernels.py").write_text("# a helper changed\n")  # another file than the kernel's
+    assert jit.check_cache(root)
+    assert not any(f.exists() for f in files)
