@@ -109,6 +109,11 @@ def compile_kernel(func, helpers: dict | None = None):
     return out
 
 
+def compiled_helper(helpers: dict, name: str):
+    """The compiled version of the helper ``name`` of ``helpers`` (the one its callers use)."""
+    return _helper_globals(helpers)[name]
+
+
 _HELPER_GLOBALS: dict = {}  # id of a helpers dict -> (the dict, its names bound to compiled helpers)
 
 
@@ -132,4 +137,4 @@ def _bound(func, glb: dict):
     return type(func)(func.__code__, {**func.__globals__, **glb}, func.__name__, func.__defaults__, func.__closure__)
 
 
-__all__ = ["OPTIONS", "check_cache", "compile_kernel", "enabled", "inline"]
+__all__ = ["OPTIONS", "check_cache", "compile_kernel", "compiled_helper", "enabled", "inline"]

@@ -42,12 +42,14 @@ from blendopt.sim.trace_kernels import (  # noqa: F401
     _unit_constants,
     _unit_power_at,
     backward_run,
+    braking_run,
     braking_trace,
     braking_trace_parameters,
     trace_sums,
     unit_parameters,
     unit_power,
 )
+from blendopt.strategies import kernels as strategy_kernels
 
 
 def driver_loop(vref, aref, cos_g, sin_g, bf, lim_grid, grid_step, pars, v_out):
@@ -184,7 +186,7 @@ def lap_pass(kap, up, ds, v_start, braking, trac, grid_step, pars, out):
 REFERENCE = {"battery_recursion": battery_recursion, "driver_loop": driver_loop, "lap_pass": lap_pass,
              "unit_power": unit_power, "trace_sums": trace_sums,
              "braking_trace": braking_trace, "battery_inputs": battery_inputs, "battery_outputs": battery_outputs,
-             "backward_run": backward_run, **motion_kernels.KERNELS}
+             "backward_run": backward_run, "braking_run": braking_run, **motion_kernels.KERNELS}
 
 
 def jit_enabled() -> bool:
@@ -202,14 +204,19 @@ def kernel(name: str):
 HELPERS = {"_ocv": _ocv, "_charge_limit": _charge_limit, "_discharge_limit": _discharge_limit, "_current": _current,
            "_lap_accel": _lap_accel, "_axis_index": _axis_index, "_axis_walk": _axis_walk,
            "_unit_constants": _unit_constants, "_unit_power_at": _unit_power_at, **motion_kernels.HELPERS}
-# the chain backward_run calls (after the helpers above, which they call)
+# the chain backward_run calls (after the helpers above, which they call), and the strategies' loops
+# braking_run calls
+HELPERS.update(strategy_kernels.CHAIN)
 HELPERS.update({"unit_power": unit_power, "battery_inputs": battery_inputs, "battery_recursion": battery_recursion,
                 "battery_outputs": battery_outputs, "braking_trace": braking_trace, "trace_sums": trace_sums,
-                "_regen_power": _regen_power})
+                "_regen_power": _regen_power, "backward_run": backward_run})
 
 
 def compiled(name: str):
-    """The compiled kernel ``name`` (for callers that checked :func:`jit_enabled`)."""
+    """The compiled kernel ``name`` (for callers that checked :func:`jit_enabled`); a kernel the others call
+    too (``backward_run``, ``unit_power``, ...) is the helpers' own compiled version (compiled once)."""
+    if name in HELPERS:
+        return jit.compiled_helper(HELPERS, name)
     return jit.compile_kernel(REFERENCE[name], HELPERS)
 
 

@@ -190,7 +190,7 @@ class _Motion:
             else:
                 motor_cap = cap(self.vb, np.full(self.vb.shape, soc0))
                 p_cap = None
-            motor_cap = tuple(np.asarray(x, dtype=float) for x in motor_cap)
+            motor_cap = tuple(np.ascontiguousarray(x, dtype=float) for x in motor_cap)
             for x in (*motor_cap, p_cap):
                 if x is not None:
                     x.setflags(write=False)

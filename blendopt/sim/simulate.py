@@ -49,6 +49,7 @@ def default_settings(problem) -> SimulationParams:
 # Evaluation of a motion (shared by both modes)
 # ---------------------------------------------------------------------------
 
+_NO_PEDAL = (np.zeros(2), np.zeros(2), 0)  # a pedal map's shapes, for a strategy without one (never read)
 _SINGLE_RESPLITS = 8  # battery-bound intervals re-split one at a time before the suffix fixed point
 _FIXED_POINT_PASSES = 60
 
@@ -147,36 +148,47 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
     if lateral_mps2 is not None and getattr(strategy, "corner_aware", False):
         ay_s = np.asarray(lateral_mps2, dtype=float)
         corner = {"lateral_mps2": (0.5 * (ay_s[1:] + ay_s[:-1]))[idx]}
-    split0 = strategy.split_force(db, vb, settings.initial_soc, mu, gb, capacity=motor_cap, loads=m.loads, **corner)
-    forces0 = [np.asarray(x, dtype=float) for x in (split0.friction_front_n, split0.friction_rear_n,
-                                                     split0.regen_front_n, split0.regen_rear_n)]
-    grip0 = np.asarray(split0.grip_limited, dtype=bool)
-    unmet0 = np.asarray(split0.unmet_n, dtype=float)
-
     aux = settings.auxiliary_power_w
     soc0 = settings.initial_soc
-    forces = forces0
-    grip_b, unmet_b = grip0, unmet0
     jit = kernels.jit_enabled()
     plans = m.unit_plans(pt) if jit and battery is not None and pt is not None else None
+    # a heuristic's own compiled split: the whole run in one compiled call (blendopt.sim.kernels.braking_run)
+    spec = strategy.compiled_split() if plans is not None and not corner else None
+    if spec is None:
+        split0 = strategy.split_force(db, vb, soc0, mu, gb, capacity=motor_cap, loads=m.loads, **corner)
+        forces0 = [np.asarray(x, dtype=float) for x in (split0.friction_front_n, split0.friction_rear_n,
+                                                         split0.regen_front_n, split0.regen_rear_n)]
+        grip0 = np.asarray(split0.grip_limited, dtype=bool)
+        unmet0 = np.asarray(split0.unmet_n, dtype=float)
     fused_k = None
     if plans is not None:
         # the common path: everything after the split in one compiled call (blendopt.sim.kernels.backward_run)
-        pedal = np.zeros(n)
-        if hasattr(strategy, "pedal_compensation_g"):
+        nb = idx.size
+        pedal = np.zeros(n) if spec is None else np.empty(n)
+        if spec is None and hasattr(strategy, "pedal_compensation_g"):
             pedal[idx] = strategy.pedal_compensation_g(db / model.weight_n, forces0[0] + forces0[1])
         soc_grid, ocv_grid, pars = m.pack(battery)
-        p_regen0 = np.empty(idx.size)
+        p_regen0 = np.empty(nb)
         work, out, bools, soc = np.empty((4, n)), np.empty((10, n)), np.empty((7, n), dtype=bool), np.empty(n + 1)
         sums, counts = np.empty(kernels.N_SUMS), np.empty(4, dtype=np.int64)
         (plan_f, plan_r), c = plans, np.ascontiguousarray  # (a numpy split may give views)
-        fused_k = kernels.compiled("backward_run")(
-            idx, *(c(f) for f in forces0), c(unmet0), c(grip0), vb, m.loads.road_n, m.cos_gb, m.sin_gb,
-            m.flag_parameters(model, problem.regulation, getattr(strategy, "stability_range_g", None)),
-            plan_f is not None, *(plan_f or _NO_UNIT), plan_r is not None, *(plan_r or _NO_UNIT),
-            p_cap0 if battery_limited_capacity else p_regen0, battery_limited_capacity, p_trac, float(aux), dt,
-            float(soc0), soc_grid, ocv_grid, pars, m.delivered, float(battery.discharge_min_soc), unmet_motor, force,
-            traction, vm, v, pedal, float(model.mass_kg), p_regen0, work, out, bools, soc, sums, counts)
+        tail = (vb, m.loads.road_n, m.cos_gb, m.sin_gb,
+                m.flag_parameters(model, problem.regulation, getattr(strategy, "stability_range_g", None)),
+                plan_f is not None, *(plan_f or _NO_UNIT), plan_r is not None, *(plan_r or _NO_UNIT),
+                p_cap0 if battery_limited_capacity else p_regen0, battery_limited_capacity, p_trac, float(aux), dt,
+                float(soc0), soc_grid, ocv_grid, pars, m.delivered, float(battery.discharge_min_soc), unmet_motor,
+                force, traction, vm, v, pedal, float(model.mass_kg), p_regen0, work, out, bools, soc, sums, counts)
+        if spec is None:
+            fused_k = kernels.compiled("backward_run")(idx, *(c(f) for f in forces0), c(unmet0), c(grip0), *tail)
+        else:
+            kind, split_pars, pedal_map = spec
+            L = m.loads
+            own, split, grip0, pedal_b = np.empty((4, nb)), np.empty((5, nb)), np.empty(nb, dtype=bool), np.empty(nb)
+            fused_k = kernels.compiled("braking_run")(
+                kind, split_pars, db, L.rate, L.mu, L.ideal_share, L.front_load_n, L.rear_load_n, *motor_cap, L.met_n,
+                L.unmet_n, L.front_grip_n, L.rear_grip_n, pedal_map is not None, *(pedal_map or _NO_PEDAL), own,
+                split, grip0, pedal_b, idx, *tail)
+            *forces0, unmet0 = split
         p_base, p_regen, p_cap, p_batt = work
         ff, fr, rf, rr, unmet_braking, current, volt, p_motor, battery_power, delivered = out
         flags, (limited, empty, unmet_tr, has_cap) = bools[:3], bools[3:]
@@ -186,7 +198,9 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
             return _trace(m, model, (ff, fr, rf, rr), p_motor, battery_power, current, volt, soc, flags, pedal,
                           unmet_tr, unmet_braking, limited, empty, delivered, reference_speed_mps)
         # a battery-bound interval: the inputs and the recursion up to it are written; re-split from there
-    else:  # the battery's inputs from the split (the compiled chain above wrote its own)
+    forces = forces0
+    grip_b, unmet_b = grip0, unmet0
+    if plans is None:  # the battery's inputs from the split (the compiled chain above wrote its own)
         limited = np.zeros(n, dtype=bool)
         p_regen0 = _regen_dc_w(pt, forces0[2], forces0[3], vb)
         if battery is not None and jit:

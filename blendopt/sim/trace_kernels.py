@@ -17,6 +17,7 @@ import numpy as np
 
 from blendopt import jit
 from blendopt.sim.battery_kernels import battery_inputs, battery_outputs, battery_recursion
+from blendopt.strategies.kernels import grip_layer, pedal_compensation, split_any
 
 # --------------------------------------------------------------------------------------------------
 # motor DC power through the efficiency map (blendopt.physics.powertrain.unit_electrical_power_w on floats)
@@ -392,5 +393,43 @@ def backward_run(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, vb, road_b, cos_b, si
     return -1
 
 
-__all__ = ["N_SUMS", "backward_run", "braking_trace", "braking_trace_parameters", "trace_sums", "unit_parameters",
+def braking_run(kind, split_pars, db, rate, mu_b, ideal, fz1, fz2, cap_f, cap_r, met, unmet_in, lim1, lim2,
+                pedal_on, grid, fmap, start, own, split, grip_b, pedal_b,
+                idx, vb, road_b, cos_b, sin_b, flag_pars,
+                has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r,
+                p_cap_b, capped, p_trac, aux, dt, soc0, soc_grid, ocv_grid, bpars, delivered_in, empty_soc,
+                unmet_motor, wheel_force, traction, vm, v, pedal, mass, p_regen_b, work, out, bools, soc, sums,
+                counts):
+    """A heuristic strategy's whole backward run after the motion's preparation, in one call: its split
+    (:func:`blendopt.strategies.kernels.split_any` of ``kind``, parameters ``split_pars``) at the braking
+    points (demand, braking rate, grip, ideal share, axle loads, regen capacity), the ABS/EBD layer
+    (:func:`~blendopt.strategies.kernels.grip_layer`: the demand grip gives, the rest, the axles' grip),
+    where ``pedal_on`` the parallel system's pedal compensation (:func:`~blendopt.strategies.kernels.
+    pedal_compensation` on the map ``grid``, ``fmap`` from ``start``), then :func:`backward_run`.
+
+    Writes ``own`` (4, nb) the split before the grip layer, ``split`` (5, nb) friction front, rear, regen
+    front, rear and unmet braking after it, ``grip_b`` whether grip limited a point, ``pedal`` over the
+    intervals (``pedal_b`` at the points); returns :func:`backward_run`'s result (the forces stand when it
+    is a battery-bound interval: the caller re-splits from there).
+    """
+    split_any(kind, db, rate, mu_b, ideal, fz1, fz2, cap_f, cap_r, split_pars, own[0], own[1], own[2], own[3])
+    ffb, frb, rfb, rrb, unmet_b = split[0], split[1], split[2], split[3], split[4]
+    grip_layer(db, met, unmet_in, lim1, lim2, own[0], own[1], own[2], own[3], ffb, frb, rfb, rrb, grip_b, unmet_b)
+    for i in range(pedal.shape[0]):
+        pedal[i] = 0.0
+    if pedal_on:
+        need = own[0]  # the friction the pedal must give (the split's own forces are spent)
+        for j in range(idx.shape[0]):
+            need[j] = ffb[j] + frb[j]
+        pedal_compensation(rate, need, grid, fmap, start, pedal_b)
+        for j in range(idx.shape[0]):
+            pedal[idx[j]] = pedal_b[j]
+    return backward_run(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, vb, road_b, cos_b, sin_b, flag_pars,
+                        has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r,
+                        p_cap_b, capped, p_trac, aux, dt, soc0, soc_grid, ocv_grid, bpars, delivered_in, empty_soc,
+                        unmet_motor, wheel_force, traction, vm, v, pedal, mass, p_regen_b, work, out, bools, soc,
+                        sums, counts)
+
+
+__all__ = ["N_SUMS", "backward_run", "braking_run", "braking_trace", "braking_trace_parameters", "trace_sums", "unit_parameters",
            "unit_power"]

@@ -327,6 +327,22 @@ class Strategy(ABC):
         own = self._split(point, demand, np.asarray(cap_front, float), np.asarray(cap_rear, float))
         return enforce_grip(self.model, own, demand, point.mu, point.speed_mps, point.grade_rad, loads)
 
+    def compiled_split(self):
+        """(index in :data:`blendopt.strategies.kernels.SPLITS`, parameter vector, pedal map or None) of this
+        class's own split loop, for a chain compiled around it (the simulator's
+        :func:`blendopt.sim.trace_kernels.braking_run`); None without one, or with numba off. A strategy with
+        a pedal compensation gives its map (:meth:`pedal_map`), or has none compiled."""
+        kernel = type(self).__dict__.get("split_kernel")  # the class's own (a subclass without one: numpy)
+        kind = -1 if kernel is None else strategy_kernels.split_kind(kernel)
+        if kind < 0 or not jit.enabled():
+            return None
+        pedal = None
+        if hasattr(self, "pedal_compensation_g"):
+            pedal = self.pedal_map() if hasattr(self, "pedal_map") else None
+            if pedal is None:
+                return None
+        return kind, self.split_kernel_parameters(), pedal
+
     def _split_compiled(self, demand, capacity, loads: BrakingLoads) -> BrakeSplit | None:
         """:attr:`split_kernel` then the ABS/EBD layer's loop (:func:`enforce_grip` on floats) at 1-D points whose
         :class:`BrakingLoads` carry their braking rate and grip; None where that does not apply (no compiled

@@ -245,9 +245,40 @@ def split_series_max_regen(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, r
         _series_forces(j, dj, target, cap_f[j], cap_r[j], ff, fr, rf, rr)
 
 
+SPLITS = (split_friction, split_parallel, split_parallel_basic, split_series_ideal, split_series_fwd,
+          split_series_max_regen)  # the loops split_any selects by their index here
+
+
+def split_kind(kernel) -> int:
+    """The index of a split loop in :data:`SPLITS` (-1: not one of them)."""
+    for k, f in enumerate(SPLITS):
+        if f is kernel:
+            return k
+    return -1
+
+
+def split_any(kind, d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr):
+    """The split loop ``SPLITS[kind]`` (one compiled function for a chain that runs any of them)."""
+    if kind == 0:
+        split_friction(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr)
+    elif kind == 1:
+        split_parallel(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr)
+    elif kind == 2:
+        split_parallel_basic(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr)
+    elif kind == 3:
+        split_series_ideal(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr)
+    elif kind == 4:
+        split_series_fwd(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr)
+    else:
+        split_series_max_regen(d, z, mu, ideal, fz1, fz2, cap_f, cap_r, p, ff, fr, rf, rr)
+
+
 HELPERS = {"_interp_at": _interp_at, "interp_uniform": interp_uniform, "interp_sorted": interp_sorted,
            "_series_forces": _series_forces, "_parallel_forces": _parallel_forces, "_ramp": _ramp}
+# what a chain compiled elsewhere calls (blendopt.sim.trace_kernels.braking_run), after the helpers above
+CHAIN = {**HELPERS, **{f.__name__: f for f in SPLITS}, "split_any": split_any, "grip_layer": grip_layer,
+         "pedal_compensation": pedal_compensation}
 
-__all__ = ["HELPERS", "grip_layer", "interp_sorted", "interp_uniform", "pedal_compensation", "split_friction",
+__all__ = ["CHAIN", "HELPERS", "SPLITS", "grip_layer", "interp_sorted", "interp_uniform", "pedal_compensation", "split_friction",
            "split_parallel", "split_parallel_basic", "split_series_fwd", "split_series_ideal",
-           "split_series_max_regen"]
+           "split_any", "split_kind", "split_series_max_regen"]

@@ -91,6 +91,14 @@ class ReferenceParallel(Strategy):
             out[short] = np.maximum(pedal - z[short], 0.0)
         return out
 
+    def pedal_map(self):
+        """(pedal rates [g], friction map [N], the node its inversion starts from) for the compiled pedal loop
+        (:func:`blendopt.strategies.kernels.pedal_compensation`), when :meth:`pedal_compensation_g` is this
+        class's (a subclass that changes it: None)."""
+        if type(self).pedal_compensation_g is not ReferenceParallel.pedal_compensation_g:
+            return None
+        return self._pedal_grid, self._friction_map, self._pedal_start
+
     split_kernel = kernels.split_parallel
 
     def split_kernel_parameters(self) -> np.ndarray:

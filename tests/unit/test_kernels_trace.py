@@ -119,22 +119,32 @@ def _kpis(result):
 def test_every_strategy_gives_the_same_kpis_compiled_or_not(urban, monkeypatch, mu, soc0):
     """All six heuristics on a graded US06: on dry road, on mu = 0.3 (grip-limited demands, ABS acting,
     flags raised) and at the regen taper (battery-bound re-splits); every KPI and event count the same
-    with and without the compiled kernels."""
+    with and without the compiled kernels, the compiled runs through the one compiled call
+    (``braking_run``: split, ABS/EBD, pedal and the backward chain)."""
     cycle = _graded(get_cycle("us06"))
     settings = dataclasses.replace(urban.simulation, road_grip=mu,
                                    initial_soc=urban.simulation.initial_soc if soc0 is None else soc0)
     events = 0
     resumed = []  # the compiled chain stopped at a battery-bound interval and the re-split loop took over
-    real = kernels.kernel
+    chains = []  # the compiled kernels each strategy's run called
+    real, real_compiled = kernels.kernel, kernels.compiled
 
     def spy(kernel_name):
         resumed.append(kernel_name)
         return real(kernel_name)
 
+    def spy_compiled(kernel_name):
+        chains.append(kernel_name)
+        return real_compiled(kernel_name)
+
     for name in strategy_names(urban):
         monkeypatch.setattr(kernels, "kernel", spy)
+        monkeypatch.setattr(kernels, "compiled", spy_compiled)
+        chains.clear()
         fast = _kpis(simulate(urban, name, cycle, settings=settings))
+        assert "braking_run" in chains, name  # the heuristic's split ran inside the one compiled run
         monkeypatch.setattr(kernels, "kernel", real)
+        monkeypatch.setattr(kernels, "compiled", real_compiled)
         monkeypatch.setenv("BLENDOPT_NO_JIT", "1")
         ref = _kpis(simulate(urban, name, cycle, settings=settings))
         monkeypatch.delenv("BLENDOPT_NO_JIT")
