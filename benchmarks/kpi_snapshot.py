@@ -9,6 +9,8 @@ with ``--compare``. Usage::
     python benchmarks/kpi_snapshot.py after.json --compare before.json [--rtol 1e-9]
 
 ``--initial-soc 0.79 0.205 --repeat 3`` adds the battery's edges (regen taper, discharge floor).
+``--conditioning`` runs every case again from a start SoC one ulp higher: a run that this alone moves
+beyond ``--rtol`` is ill-conditioned (rounding decides it), and its differences are listed apart.
 """
 
 from __future__ import annotations
@@ -33,24 +35,47 @@ def flatten(d, prefix=""):
     return out
 
 
-def snapshot(problem_name: str, socs=(None,), repeat: int = 1, cycles=None) -> dict:
+def spread(a: dict, b: dict) -> float:
+    """Largest relative difference between two runs' KPIs (inf where a value appears or vanishes)."""
+    fa, fb = flatten(a), flatten(b)
+    worst = 0.0
+    for key, va in fa.items():
+        vb = fb.get(key)
+        if isinstance(va, (int, float)) and not isinstance(va, bool) and isinstance(vb, (int, float)):
+            worst = max(worst, abs(va - vb) / max(abs(va), abs(vb), 1e-12))
+        elif va != vb:
+            worst = math.inf
+    return worst
+
+
+def snapshot(problem_name: str, socs=(None,), repeat: int = 1, cycles=None, conditioning: bool = False) -> dict:
     p = load_problem(problem_name)
     cycles = cycles or builtin_names()
     out = {}
+    spreads = {}
     for soc in socs:
         settings = p.simulation if soc is None else dataclasses.replace(p.simulation, initial_soc=soc)
+        # the same run from a start SoC one ulp higher: how far rounding alone moves it
+        nudged = dataclasses.replace(settings, initial_soc=math.nextafter(settings.initial_soc, 1.0))
         tag = "" if soc is None else f"soc{soc}/"
         for mode in ("backward", "forward"):
             for c in cycles:
                 cyc = get_cycle(c).repeated(repeat) if repeat > 1 else get_cycle(c)
                 for s in strategy_names(p):
-                    out[f"{tag}{mode}/{c}/{s}"] = simulate(p, s, cyc, mode, settings=settings).kpis.as_dict()
+                    run = f"{tag}{mode}/{c}/{s}"
+                    out[run] = simulate(p, s, cyc, mode, settings=settings).kpis.as_dict()
+                    if conditioning:
+                        spreads[run] = spread(out[run], simulate(p, s, cyc, mode, settings=nudged).kpis.as_dict())
+    if conditioning:
+        out["_conditioning"] = spreads
     return out
 
 
 def compare(new: dict, old: dict, rtol: float) -> list[str]:
     bad = []
     for run, kold in old.items():
+        if run == "_conditioning":
+            continue
         if run not in new:
             bad.append(f"{run}: missing")
             continue
@@ -73,14 +98,24 @@ def main() -> None:
                     help="start SoCs to run besides the problem's own (e.g. 0.79 0.205: taper, floor)")
     ap.add_argument("--repeat", type=int, default=1, help="each cycle repeated N times back to back")
     ap.add_argument("--cycles", nargs="*", help="cycles to run (default: every built-in cycle)")
+    ap.add_argument("--conditioning", action="store_true",
+                    help="also run each case from a start SoC one ulp higher and record how far that moves it "
+                         "(a run that rounding alone moves beyond --rtol is ill-conditioned: listed apart)")
     args = ap.parse_args()
-    snap = snapshot(args.problem, args.initial_soc, args.repeat, args.cycles)
+    snap = snapshot(args.problem, args.initial_soc, args.repeat, args.cycles, args.conditioning)
     with open(args.out, "w") as fh:
         json.dump(snap, fh, indent=1, sort_keys=True)
     if args.compare:
         with open(args.compare) as fh:
-            bad = compare(snap, json.load(fh), args.rtol)
-        print(json.dumps({"runs": len(snap), "differences": len(bad), "first": bad[:20]}))
+            old = json.load(fh)
+        bad = compare(snap, old, args.rtol)
+        spreads = {**old.get("_conditioning", {}), **snap.get("_conditioning", {})}
+        ill = sorted({line.split(":")[0] for line in bad if spreads.get(line.split(":")[0], 0.0) > args.rtol})
+        kept = [line for line in bad if line.split(":")[0] not in ill]
+        runs = len([r for r in snap if r != "_conditioning"])
+        print(json.dumps({"runs": runs, "differences": len(kept), "first": kept[:20],
+                          "ill_conditioned": {r: spreads[r] for r in ill},
+                          "ill_conditioned_differences": len(bad) - len(kept)}))
 
 
 if __name__ == "__main__":
