@@ -9,7 +9,7 @@ with ``--compare``. Usage::
     python benchmarks/kpi_snapshot.py after.json --compare before.json [--rtol 1e-9]
 
 ``--initial-soc 0.79 0.205 --repeat 3`` adds the battery's edges (regen taper, discharge floor).
-``--conditioning`` runs every case again from a start SoC one ulp higher: a run that this alone moves
+``--conditioning`` runs every case again from start SoCs 1 and 8 ulps off: a run that this alone moves
 beyond ``--rtol`` is ill-conditioned (rounding decides it), and its differences are listed apart.
 """
 
@@ -48,6 +48,13 @@ def spread(a: dict, b: dict) -> float:
     return worst
 
 
+def _ulps(x: float, k: int) -> float:
+    """``x`` moved by ``k`` units in the last place."""
+    for _ in range(abs(k)):
+        x = math.nextafter(x, math.inf if k > 0 else -math.inf)
+    return x
+
+
 def snapshot(problem_name: str, socs=(None,), repeat: int = 1, cycles=None, conditioning: bool = False) -> dict:
     p = load_problem(problem_name)
     cycles = cycles or builtin_names()
@@ -55,8 +62,8 @@ def snapshot(problem_name: str, socs=(None,), repeat: int = 1, cycles=None, cond
     spreads = {}
     for soc in socs:
         settings = p.simulation if soc is None else dataclasses.replace(p.simulation, initial_soc=soc)
-        # the same run from a start SoC one ulp higher: how far rounding alone moves it
-        nudged = dataclasses.replace(settings, initial_soc=math.nextafter(settings.initial_soc, 1.0))
+        # the same run from start SoCs 1 and 8 ulps off: how far rounding alone moves it
+        nudged = [dataclasses.replace(settings, initial_soc=_ulps(settings.initial_soc, k)) for k in (1, -1, 8, -8)]
         tag = "" if soc is None else f"soc{soc}/"
         for mode in ("backward", "forward"):
             for c in cycles:
@@ -65,7 +72,8 @@ def snapshot(problem_name: str, socs=(None,), repeat: int = 1, cycles=None, cond
                     run = f"{tag}{mode}/{c}/{s}"
                     out[run] = simulate(p, s, cyc, mode, settings=settings).kpis.as_dict()
                     if conditioning:
-                        spreads[run] = spread(out[run], simulate(p, s, cyc, mode, settings=nudged).kpis.as_dict())
+                        spreads[run] = max(spread(out[run], simulate(p, s, cyc, mode, settings=n).kpis.as_dict())
+                                           for n in nudged)
     if conditioning:
         out["_conditioning"] = spreads
     return out
@@ -99,7 +107,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="each cycle repeated N times back to back")
     ap.add_argument("--cycles", nargs="*", help="cycles to run (default: every built-in cycle)")
     ap.add_argument("--conditioning", action="store_true",
-                    help="also run each case from a start SoC one ulp higher and record how far that moves it "
+                    help="also run each case from start SoCs 1 and 8 ulps off and record how far that moves it "
                          "(a run that rounding alone moves beyond --rtol is ill-conditioned: listed apart)")
     args = ap.parse_args()
     snap = snapshot(args.problem, args.initial_soc, args.repeat, args.cycles, args.conditioning)

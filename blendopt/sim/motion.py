@@ -230,10 +230,18 @@ def clear_cache() -> None:
     """
     _MOTIONS.clear()
     _BY_IDENTITY.clear()
+    _LAST[0] = None
 
 
 def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
     """The :class:`_Motion` of a speed trace, from a small cache keyed by the objects and the arrays' bytes."""
+    last = _LAST[0]  # the trace of the last call again (strategies one after another on a cycle)
+    if last is not None:
+        held, state, key, motion = last
+        if (held[0] is time_s and held[1] is speed_mps and held[2] is grade_rad and held[3] is model.vehicle
+                and held[4] is model.environment and held[5] is problem.powertrain and held[6] is problem.battery
+                and state == (model.load_state, mu) and key in _MOTIONS):
+            return motion
     t = np.asarray(time_s, dtype=float)
     v = np.asarray(speed_mps, dtype=float)
     g = np.asarray(grade_rad, dtype=float)
@@ -246,6 +254,7 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
             entry = _MOTIONS.get(hit[2])
             if entry is not None and entry[2] is hit[1]:
                 _MOTIONS[hit[2]] = _MOTIONS.pop(hit[2])  # most recently used last
+                _LAST[0] = ((t, v, g, *objects), (model.load_state, mu), hit[2], hit[1])
                 return hit[1]
     else:
         fast = None
@@ -259,6 +268,7 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
             _MOTIONS[key] = _MOTIONS.pop(key)  # most recently used last
             if fast is not None:
                 _remember(fast, (*objects, t, v, g), motion, key)
+                _LAST[0] = ((t, v, g, *objects), (model.load_state, mu), key, motion)
             return motion
     if fast is not None:  # arrays that cannot change are held as they are
         t_own, v_own, g_own = t, v, g
@@ -273,6 +283,7 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
         _MOTIONS.pop(next(iter(_MOTIONS)))
     if fast is not None:
         _remember(fast, (*objects, t, v, g), motion, key)
+        _LAST[0] = ((t, v, g, *objects), (model.load_state, mu), key, motion)
     return motion
 
 
@@ -281,6 +292,7 @@ def _unchanging(x: np.ndarray) -> bool:
     return not x.flags.writeable and x.base is None
 
 
+_LAST: list = [None]  # (arrays and objects, load state and grip, key in _MOTIONS, motion) of the last Cycle's trace
 _BY_IDENTITY: dict = {}  # ids of the objects and arrays -> (those objects, the motion, its key in _MOTIONS)
 _DIGESTS: dict = {}  # id of an array that cannot change -> (the array, the hash of its bytes)
 

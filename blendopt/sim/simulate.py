@@ -189,7 +189,6 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
                 L.unmet_n, L.front_grip_n, L.rear_grip_n, pedal_map is not None, *(pedal_map or _NO_PEDAL), own,
                 split, grip0, pedal_b, idx, *tail)
             *forces0, unmet0 = split
-        p_base, p_regen, p_cap, p_batt = work
         ff, fr, rf, rr, unmet_braking, current, volt, p_motor, battery_power, delivered = out
         flags, (limited, empty, unmet_tr, has_cap) = bools[:3], bools[3:]
         if fused_k < 0:
@@ -198,6 +197,7 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
             return _trace(m, model, (ff, fr, rf, rr), p_motor, battery_power, current, volt, soc, flags, pedal,
                           unmet_tr, unmet_braking, limited, empty, delivered, reference_speed_mps)
         # a battery-bound interval: the inputs and the recursion up to it are written; re-split from there
+        p_base, p_regen, p_cap, p_batt = work
     forces = forces0
     grip_b, unmet_b = grip0, unmet0
     if plans is None:  # the battery's inputs from the split (the compiled chain above wrote its own)

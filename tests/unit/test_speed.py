@@ -88,7 +88,8 @@ def test_shared_preparation_gives_the_numbers_of_a_cold_run(urban, mode):
 
 
 def test_a_changed_problem_is_not_served_from_the_cache(urban):
-    """A heavier car on the same cycle (a new problem object) is prepared anew: more traction energy."""
+    """A heavier car on the same cycle (a new problem object) is prepared anew: more traction energy; so is
+    the same car on another road grip."""
     cycle = get_cycle("nedc")
     light = simulate(urban, "series_fwd", cycle)
     states = {k: dataclasses.replace(v, mass_kg=v.mass_kg + 200.0) for k, v in urban.vehicle.load_states.items()}
@@ -97,6 +98,9 @@ def test_a_changed_problem_is_not_served_from_the_cache(urban):
     assert heavy.kpis.traction_energy_kwh > light.kpis.traction_energy_kwh * 1.05
     again = simulate(urban, "series_fwd", cycle)
     assert _numbers(again.kpis) == _numbers(light.kpis)
+    # the same problem and cycle on ice: its own preparation (the grip capacity binds), not the last one
+    icy = simulate(urban, "series_fwd", cycle, settings=dataclasses.replace(urban.simulation, road_grip=0.1))
+    assert icy.kpis.unmet_braking_kwh > 1e-3 > light.kpis.unmet_braking_kwh
 
 
 @pytest.mark.skipif(not kernels.jit_enabled(), reason="numba not installed or BLENDOPT_NO_JIT set")
