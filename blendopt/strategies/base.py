@@ -134,9 +134,10 @@ def braking_loads(model: VehicleModel, demand_n, mu, speed_mps, grade_rad=0.0) -
         gz1, gz2 = fz1, fz2
     else:
         gz1, gz2 = model.axle_loads_n(model.decel_from_brake_force(met, speed_mps, grade_rad), speed_mps, grade_rad)
+    shape = np.shape(met)  # the points' (demand, grip, speed and grade broadcast)
     return BrakingLoads(road, d, fz1, fz2, fz1 / (fz1 + fz2), met, unmet, np.maximum(mu * gz1, 0.0),
-                        np.maximum(mu * gz2, 0.0), demand / model.weight_n,
-                        np.ascontiguousarray(np.broadcast_to(mu, np.shape(demand)), dtype=float))
+                        np.maximum(mu * gz2, 0.0), np.ascontiguousarray(np.broadcast_to(demand / model.weight_n, shape)),
+                        np.ascontiguousarray(np.broadcast_to(mu, shape), dtype=float))
 
 
 def enforce_grip(model: VehicleModel, split: BrakeSplit, demand_n, mu, speed_mps, grade_rad=0.0,
