@@ -56,11 +56,36 @@ def _command(module: str, func: str):
     return run
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every command."""
+COMMANDS = ("braking", "split", "ece", "problem", "cycle", "powertrain", "simulate", "design", "bound", "export",
+            "study", "lapsim", "fsae")  # build_parser's, in its order (a test keeps them equal)
+
+
+class _Skipped:
+    """The parser of a command that does not run: every call on it does nothing (building argparse parsers
+    costs about a millisecond each, a fifth of what a quick command takes besides numpy)."""
+
+    def __getattr__(self, name):
+        return lambda *args, **kwargs: self
+
+
+class _Only:
+    """Subparsers of which only ``only``'s parser is built."""
+
+    def __init__(self, sub, only: str):
+        self._sub, self._only = sub, only
+
+    def add_parser(self, name: str, **kwargs):
+        return self._sub.add_parser(name, **kwargs) if name == self._only else _Skipped()
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of every command, or with ``only`` (one of :data:`COMMANDS`) of that one alone
+    (the same parser for it: its usage, help and errors are the full parser's)."""
     parser = _Parser(prog="blendopt", description="Brake-blending strategy design for electric vehicles")
     parser.add_argument("--version", action="version", version=f"blendopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    if only is not None:
+        sub = _Only(sub, only)
     problem_help = "problem TOML file or built-in name (see 'blendopt problem list')"
     strategies = ", ".join(STRATEGY_NAMES)
     cycles = ", ".join(CYCLE_NAMES)
@@ -275,7 +300,8 @@ def _whole(lo: int, hi: int):
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (2 for any user error)."""
     try:
-        args = build_parser().parse_args(argv)
+        words = sys.argv[1:] if argv is None else list(argv)
+        args = build_parser(words[0] if words and words[0] in COMMANDS else None).parse_args(words)
         if getattr(args, "plot", None):
             from blendopt.io import check_output_dir
 

@@ -104,3 +104,21 @@ def test_problem_without_powertrain_brakes_on_friction(tmp_path, urban_dict, cap
     assert data["regen_front_n"] == 0.0 and data["regen_rear_n"] == 0.0
     assert main(["simulate", path, "--cycle", "nedc"]) == 2
     assert "simulation: missing" in capsys.readouterr().err
+
+
+def test_a_command_alone_parses_as_with_every_command(capsys):
+    """main builds only the invoked command's parser: COMMANDS must name every command of the full parser,
+    and a command's usage error and parsed options must be the same either way."""
+    import argparse
+
+    from blendopt.cli.main import COMMANDS, build_parser
+
+    full = build_parser()
+    sub = next(a for a in full._actions if isinstance(a, argparse._SubParsersAction))
+    assert tuple(sub.choices) == COMMANDS
+    for argv in (["braking", "urban_fwd", "--json"], ["split", "urban_fwd", "--strategy", "parallel", "--decel-g", "0.3"],
+                 ["cycle", "stats", "wltc3b", "--problem", "urban_fwd", "--step", "0.5"]):
+        got, want = vars(build_parser(argv[0]).parse_args(argv)), vars(full.parse_args(argv))
+        assert {k: v for k, v in got.items() if k != "func"} == {k: v for k, v in want.items() if k != "func"}
+    code, _, err = run(capsys, "split", "urban_fwd", "--decel-g", "0.3")  # --strategy missing
+    assert code == 2 and err.count("\n") == 1 and "--strategy" in err
