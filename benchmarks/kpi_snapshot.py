@@ -10,7 +10,8 @@ with ``--compare``. Usage::
 
 ``--initial-soc 0.79 0.205 --repeat 3`` adds the battery's edges (regen taper, discharge floor).
 ``--conditioning`` runs every case again from start SoCs 1 and 8 ulps off: a run that this alone moves
-beyond ``--rtol`` is ill-conditioned (rounding decides it), and its differences are listed apart.
+beyond ``--rtol`` is ill-conditioned (rounding decides it): its differences are listed apart when they
+are no larger than twice what rounding alone moves it by (larger ones count as differences).
 """
 
 from __future__ import annotations
@@ -117,12 +118,15 @@ def main() -> None:
         with open(args.compare) as fh:
             old = json.load(fh)
         bad = compare(snap, old, args.rtol)
-        spreads = {**old.get("_conditioning", {}), **snap.get("_conditioning", {})}
-        ill = sorted({line.split(":")[0] for line in bad if spreads.get(line.split(":")[0], 0.0) > args.rtol})
+        cond_old, cond_new = old.get("_conditioning", {}), snap.get("_conditioning", {})
+        ill = {}  # runs that rounding alone moves beyond rtol, and whose difference is no more than that
+        for run in sorted({line.split(":")[0] for line in bad}):
+            moved = max(cond_old.get(run, 0.0), cond_new.get(run, 0.0))
+            if moved > args.rtol and spread(snap[run], old[run]) <= 2.0 * moved:
+                ill[run] = {"rounding_moves_it_by": moved, "difference": spread(snap[run], old[run])}
         kept = [line for line in bad if line.split(":")[0] not in ill]
         runs = len([r for r in snap if r != "_conditioning"])
-        print(json.dumps({"runs": runs, "differences": len(kept), "first": kept[:20],
-                          "ill_conditioned": {r: spreads[r] for r in ill},
+        print(json.dumps({"runs": runs, "differences": len(kept), "first": kept[:20], "ill_conditioned": ill,
                           "ill_conditioned_differences": len(bad) - len(kept)}))
 
 

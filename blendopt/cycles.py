@@ -26,10 +26,10 @@ MAX_SAMPLES = 20_000_000  # ~ 230 days at 1 Hz; a guard against a step that woul
 
 
 def _frozen(x) -> np.ndarray:
-    """A read-only float copy of ``x`` that owns its data."""
-    out = np.array(x, dtype=float)
-    out.setflags(write=False)
-    return out
+    """A float copy of ``x`` that cannot change: its data an immutable bytes object (read-only, and numpy
+    refuses to make it writable again), so the simulator may know a cycle's trace by its arrays' identity."""
+    a = np.asarray(x, dtype=float)
+    return np.frombuffer(np.ascontiguousarray(a).tobytes(), dtype=float).reshape(a.shape)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)

@@ -67,24 +67,28 @@ def check_cache(package: Path | None = None) -> bool:
     code that no longer matches that helper after an edit. The kernel files are hashed together
     (:data:`_KERNEL_FILES`); on a new hash their ``__pycache__/*.nbi`` / ``*.nbc`` files go and the
     kernels recompile. Done once per process, before the first compile; a read-only install (whose
-    files change only together, on reinstalling) is left to numba. Returns whether files were removed.
+    files change only together, on reinstalling) and a cache moved elsewhere (``NUMBA_CACHE_DIR``) are
+    left to numba. ``package``: another package folder (a test's). Returns whether files were removed.
     """
     global _CACHE_CHECKED
-    if _CACHE_CHECKED and package is None:
-        return False
-    _CACHE_CHECKED = True
+    if package is None:
+        if _CACHE_CHECKED:
+            return False
+        _CACHE_CHECKED = True
+        if os.environ.get("NUMBA_CACHE_DIR"):
+            return False  # the cache lives elsewhere, where other code's may too: left alone
     root = package or Path(__file__).parent
     try:
         sources = [root / name for name in _KERNEL_FILES]
-        digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources if p.is_file())).hexdigest()
+        digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources if p.is_file())).hexdigest().encode()
         marker = root / "__pycache__" / "numba_kernels.sha256"
-        if marker.is_file() and marker.read_text() == digest:
+        if marker.is_file() and marker.read_bytes() == digest:
             return False
         for folder in {p.parent / "__pycache__" for p in sources}:
             for stale in [*folder.glob("*.nbi"), *folder.glob("*.nbc")]:
                 stale.unlink(missing_ok=True)
         marker.parent.mkdir(exist_ok=True)
-        marker.write_text(digest)
+        marker.write_bytes(digest)
     except OSError:
         return False
     return True

@@ -28,7 +28,7 @@ def _axle_power_w(pt, axle, force_n, v):
 
     :func:`blendopt.physics.powertrain.axle_electrical_power_w`; on an axle with one
     drive unit, through the compiled :func:`blendopt.sim.kernels.unit_power` (the
-    same formulas in the same order) when the kernels are compiled.
+    same formulas, within a few ulps) when the kernels are compiled.
     """
     plan = _unit_plan(pt, axle)
     if plan is not None and kernels.jit_enabled():
@@ -50,6 +50,8 @@ def _unit_plan(pt, axle):
             unit = units[0]
             emap = unit.motor.efficiency
             plan = (kernels.unit_parameters(unit, pt.wheel_radius_m), emap.speed_rpm, emap.torque_nm, emap.eta)
+        if len(_UNIT_PARS) > 256:  # a sweep over many powertrains: forget the old ones
+            _UNIT_PARS.clear()
         held = _UNIT_PARS[key] = (pt, plan, bool(units))
     return held[1]
 
@@ -190,7 +192,9 @@ class _Motion:
             else:
                 motor_cap = cap(self.vb, np.full(self.vb.shape, soc0))
                 p_cap = None
-            motor_cap = tuple(np.ascontiguousarray(x, dtype=float) for x in motor_cap)
+            # the points' shape (a capacity model may give scalars) and contiguous, as the compiled loops read them
+            motor_cap = tuple(np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), self.vb.shape))
+                              for x in motor_cap)
             for x in (*motor_cap, p_cap):
                 if x is not None:
                     x.setflags(write=False)
@@ -241,7 +245,7 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
         if (held[0] is time_s and held[1] is speed_mps and held[2] is grade_rad and held[3] is model.vehicle
                 and held[4] is model.environment and held[5] is problem.powertrain and held[6] is problem.battery
                 and state == (model.load_state, mu) and key in _MOTIONS):
-            return motion
+            return motion  # (held only for arrays that cannot change: the same objects, the same trace)
     t = np.asarray(time_s, dtype=float)
     v = np.asarray(speed_mps, dtype=float)
     g = np.asarray(grade_rad, dtype=float)
@@ -288,8 +292,14 @@ def _prepared(problem, model, time_s, speed_mps, grade_rad, mu) -> _Motion:
 
 
 def _unchanging(x: np.ndarray) -> bool:
-    """Whether an array cannot change under the simulator: read-only and owning its data (a Cycle's)."""
-    return not x.flags.writeable and x.base is None
+    """Whether an array cannot change: read-only over an immutable bytes buffer (a Cycle's), which numpy
+    refuses to make writable again."""
+    if x.flags.writeable:
+        return False
+    base = x.base
+    while isinstance(base, np.ndarray):
+        base = base.base
+    return isinstance(base, bytes)
 
 
 _LAST: list = [None]  # (arrays and objects, load state and grip, key in _MOTIONS, motion) of the last Cycle's trace

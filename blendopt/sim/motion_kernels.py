@@ -201,9 +201,10 @@ def motion_intervals(t, v, g, p, unit_f, unit_r, dt, vm, acc, gm, force, tractio
     if has_f:
         unit_power(tr_f, vm, power_f, sp_f, tq_f, eta_f, p_trac)
     if has_r:
-        unit_power(tr_r, vm, power_r, sp_r, tq_r, eta_r, tr_f)
+        p_rear = tr_f  # (the front's traction is spent: its array takes the rear's power)
+        unit_power(tr_r, vm, power_r, sp_r, tq_r, eta_r, p_rear)
         for k in range(n):
-            p_trac[k] = tr_f[k] if not has_f else p_trac[k] + tr_f[k]
+            p_trac[k] = p_rear[k] if not has_f else p_trac[k] + p_rear[k]
     return nb
 
 

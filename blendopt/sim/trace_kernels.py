@@ -3,7 +3,9 @@
 - :func:`unit_power`: a drive unit's DC power through its efficiency map;
 - :func:`braking_trace`: the braking points onto the trace, with grip, R13H and stability flags;
 - :func:`trace_sums`: the sums the KPIs need, in one pass;
-- :func:`backward_run`: everything after the strategy's split, chained.
+- :func:`backward_run`: everything after the strategy's split, chained;
+- :func:`braking_run`: a heuristic's split, the ABS/EBD layer and the pedal compensation, then
+  :func:`backward_run` (a whole backward run after the motion's preparation).
 
 Plain loops: the undecorated functions are the references, and the numpy functions they stand in for
 stay the simulator's path without numba; tests check they agree.
@@ -100,7 +102,7 @@ def unit_power(force, speed, pars, speed_axis, torque_axis, eta, out):
 
     The same formulas as
     :func:`blendopt.physics.powertrain.unit_electrical_power_w` (divisions by constants as products with
-    their reciprocals, so within a few ulps of it): motor speed and
+    their reciprocals, each within an ulp, so the power within a few ulps of it): motor speed and
     torque through the gear (its losses on the motor side in traction, on the
     wheel side in regeneration), the efficiency bilinear on the map's grid with
     the inputs clamped to its edges, P_m/eta in traction and P_m eta in
@@ -147,7 +149,7 @@ N_SUMS = 21  # length of trace_sums' ``out``
 
 
 def trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unmet_b, p_batt, pedal, grip, ece,
-               stab, unmet_tr, empty, mass, out, counts):
+               stab, unmet_tr, empty, mass, out, counts, brakes_only=False):
     """The sums over a trace's intervals its KPIs need, in one pass (fills ``out`` and ``counts``).
 
     ``out``: [0-7] integrals of F v dt [J] of the braking work max(-F_wheel, 0), the traction, the four
@@ -159,9 +161,10 @@ def trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unme
     [20] distance before the first empty-battery interval [m]. ``counts``: rising edges of the grip, ECE
     and stability flags; [3] the first empty-battery interval (-1: none).
 
-    As the simulator writes a trace, the brakes' forces, the unmet braking, the flags and the pedal
-    compensation are zero (False) where the wheel force is not negative; the loop sums them over the
-    braking intervals only (the same sums as over all, without the exact zeros).
+    ``brakes_only``: the caller knows the brakes' forces, the unmet braking, the flags and the pedal
+    compensation are zero (False) where the wheel force is not negative, as the simulator writes them;
+    the loop then sums them over the braking intervals only (the same sums, without the exact zeros).
+    Otherwise (any trace, :func:`blendopt.sim.kpis.kpis`) over every interval.
     """
     n = dt.shape[0]
     # local accumulators (a store to ``out`` in every interval would chain the loop through memory)
@@ -191,13 +194,13 @@ def trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unme
         dist += vdt
         if unmet_tr[k]:
             t_unmet_tr += d
-        if f < 0.0:
-            # the brakes' sums: their forces, unmet braking, flags and pedal are zero (False) elsewhere, so
-            # summing them here only skips exact zeros (the same sums)
+        braking = f < 0.0
+        if braking:
             brake_work += -f * vdt
             kinetic += 0.5 * mass * (v[k] * v[k] - v[k + 1] * v[k + 1])
             pedal_sum += pedal[k]
             n_braking += 1.0
+        if braking or not brakes_only:
             e_ff += ff[k] * vdt
             e_fr += fr[k] * vdt
             e_rf += rf[k] * vdt
@@ -389,7 +392,7 @@ def backward_run(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, vb, road_b, cos_b, si
     braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, sin_b, flag_pars, ff, fr, rf, rr,
                   unmet, flags)
     trace_sums(dt, vm, v, wheel_force, traction, delivered, ff, fr, rf, rr, unmet, battery_power, pedal, flags[0],
-               flags[1], flags[2], unmet_tr, empty, mass, sums, counts)
+               flags[1], flags[2], unmet_tr, empty, mass, sums, counts, True)  # (zero outside braking: written so)
     return -1
 
 
@@ -407,10 +410,11 @@ def braking_run(kind, split_pars, db, rate, mu_b, ideal, fz1, fz2, cap_f, cap_r,
     where ``pedal_on`` the parallel system's pedal compensation (:func:`~blendopt.strategies.kernels.
     pedal_compensation` on the map ``grid``, ``fmap`` from ``start``), then :func:`backward_run`.
 
-    Writes ``own`` (4, nb) the split before the grip layer, ``split`` (5, nb) friction front, rear, regen
-    front, rear and unmet braking after it, ``grip_b`` whether grip limited a point, ``pedal`` over the
-    intervals (``pedal_b`` at the points); returns :func:`backward_run`'s result (the forces stand when it
-    is a battery-bound interval: the caller re-splits from there).
+    Writes ``split`` (5, nb) friction front, rear, regen front, rear and unmet braking after the grip
+    layer, ``grip_b`` whether grip limited a point, ``pedal`` over the intervals (``pedal_b`` at the
+    points); ``own`` (4, nb) is scratch (the split before the grip layer, then the friction the pedal must
+    give). Returns :func:`backward_run`'s result (the forces stand when it is a battery-bound interval: the
+    caller re-splits from there).
     """
     split_any(kind, db, rate, mu_b, ideal, fz1, fz2, cap_f, cap_r, split_pars, own[0], own[1], own[2], own[3])
     ffb, frb, rfb, rrb, unmet_b = split[0], split[1], split[2], split[3], split[4]

@@ -308,7 +308,7 @@ class Strategy(ABC):
             raise BlendoptError("demand_n: expected finite brake forces >= 0 [N]")
         if loads is not None and capacity is not None:
             # the simulator's points: the class's own split and the ABS/EBD layer compiled, when it has one
-            fast = self._split_compiled(demand, capacity, loads)
+            fast = self._split_compiled(demand, mu, capacity, loads)
             if fast is not None:
                 return fast
         weight = self.model.weight_n
@@ -335,8 +335,8 @@ class Strategy(ABC):
         a pedal compensation gives its map (:meth:`pedal_map`), or has none compiled."""
         kernel = type(self).__dict__.get("split_kernel")  # the class's own (a subclass without one: numpy)
         kind = -1 if kernel is None else strategy_kernels.split_kind(kernel)
-        if kind < 0 or not jit.enabled():
-            return None
+        if kind < 0 or type(self).split_force is not Strategy.split_force or not jit.enabled():
+            return None  # (a class that changes split_force is run through it)
         pedal = None
         if hasattr(self, "pedal_compensation_g"):
             pedal = self.pedal_map() if hasattr(self, "pedal_map") else None
@@ -344,30 +344,26 @@ class Strategy(ABC):
                 return None
         return kind, self.split_kernel_parameters(), pedal
 
-    def _split_compiled(self, demand, capacity, loads: BrakingLoads) -> BrakeSplit | None:
+    def _split_compiled(self, demand, mu, capacity, loads: BrakingLoads) -> BrakeSplit | None:
         """:attr:`split_kernel` then the ABS/EBD layer's loop (:func:`enforce_grip` on floats) at 1-D points whose
-        :class:`BrakingLoads` carry their braking rate and grip; None where that does not apply (no compiled
-        loop of this class, other shapes, numba off)."""
+        :class:`BrakingLoads` carry their braking rate and this grip; None where that does not apply (no
+        compiled loop of this class, other shapes or grip, numba off)."""
         kernel = type(self).__dict__.get("split_kernel")  # the class's own (a subclass without one: numpy)
         shape = demand.shape
         if kernel is None or demand.ndim != 1 or demand.size <= 16 or loads.rate is None:
             return None
         cap_front, cap_rear = capacity
         if (np.shape(cap_front) != shape or np.shape(cap_rear) != shape or loads.rate.shape != shape
-                or loads.mu.shape != shape or not jit.enabled()):
+                or loads.mu.shape != shape or not np.array_equal(np.broadcast_to(mu, shape), loads.mu)
+                or not jit.enabled()):
             return None
         c = np.ascontiguousarray
         demand = c(demand)
-        n = demand.size
-        own, out, grip = np.empty((4, n)), np.empty((5, n)), np.empty(n, dtype=bool)
-        f1, f2, r1, r2 = own
+        own = np.empty((4, demand.size))
         jit.compile_kernel(kernel, strategy_kernels.HELPERS)(
             demand, loads.rate, loads.mu, loads.ideal_share, loads.front_load_n, loads.rear_load_n,
-            c(cap_front, dtype=float), c(cap_rear, dtype=float), self.split_kernel_parameters(), f1, f2, r1, r2)
-        ff, fr, rf, rr, unmet = out
-        jit.compile_kernel(grip_layer)(demand, loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n,
-                                       f1, f2, r1, r2, ff, fr, rf, rr, grip, unmet)
-        return BrakeSplit(ff, fr, rf, rr, grip, unmet)
+            c(cap_front, dtype=float), c(cap_rear, dtype=float), self.split_kernel_parameters(), *own)
+        return _grip_layer_compiled(demand, loads.met_n, loads.unmet_n, loads.front_grip_n, loads.rear_grip_n, *own)
 
     @abstractmethod
     def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n) -> BrakeSplit:

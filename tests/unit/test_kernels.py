@@ -142,5 +142,33 @@ def test_kernel_cache_is_dropped_when_any_kernel_file_changes(tmp_path):
     assert not jit.check_cache(root)  # unchanged sources: kept
     assert all(f.exists() for f in files)
     (root / "strategies" / "kernels.py").write_text("# a helper changed\n")  # another file than the kernel's
+    keep = [root / "sim" / "__pycache__" / "kernels.cpython-311.pyc", root / "sim" / "trace_kernels.py"]
+    keep[0].write_bytes(b"bytecode")
     assert jit.check_cache(root)
     assert not any(f.exists() for f in files)
+    assert all(f.exists() for f in keep)  # only numba's index and data files go
+    files = plant()
+    (root / "__pycache__" / "numba_kernels.sha256").write_bytes(b"\xff\xfe garbage")  # a damaged record
+    assert jit.check_cache(root) and not any(f.exists() for f in files)
+
+
+def test_the_kernel_cache_check_runs_once_before_the_first_compile(monkeypatch, tmp_path):
+    """compile_kernel checks the cache (once per process); a check of another folder does not count."""
+    from blendopt import jit
+
+    monkeypatch.setattr(jit, "_CACHE_CHECKED", False)
+    (tmp_path / "pkg").mkdir()
+    jit.check_cache(tmp_path / "pkg")
+    assert jit._CACHE_CHECKED is False
+    calls = []
+    monkeypatch.setattr(jit, "_COMPILED", {})
+    real = jit.check_cache
+    monkeypatch.setattr(jit, "check_cache", lambda package=None: calls.append(package) or real(package))
+    if not jit.enabled():
+        pytest.skip("numba not installed or BLENDOPT_NO_JIT set")
+
+    def tiny(x):
+        return x + 1.0
+
+    assert jit.compile_kernel(tiny)(1.0) == 2.0
+    assert calls and calls[0] is None

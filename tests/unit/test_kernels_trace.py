@@ -115,12 +115,24 @@ def _kpis(result):
             "unmet": k.unmet_braking_kwh}
 
 
+def _same_traces(fast, ref, label):
+    """Every array of two traces the same, interval by interval (floats to 1e-12 relative, flags exactly)."""
+    for f in dataclasses.fields(fast):
+        got, want = getattr(fast, f.name), getattr(ref, f.name)
+        if isinstance(want, np.ndarray):
+            if want.dtype == bool:
+                np.testing.assert_array_equal(got, want, err_msg=f"{label} {f.name}")
+            else:
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9, err_msg=f"{label} {f.name}")
+
+
 @pytest.mark.parametrize("mu,soc0", [(1.0, None), (0.3, None), (1.0, 0.79)])
 def test_every_strategy_gives_the_same_kpis_compiled_or_not(urban, monkeypatch, mu, soc0):
     """All six heuristics on a graded US06: on dry road, on mu = 0.3 (grip-limited demands, ABS acting,
     flags raised) and at the regen taper (battery-bound re-splits); every KPI and event count the same
-    with and without the compiled kernels, the compiled runs through the one compiled call
-    (``braking_run``: split, ABS/EBD, pedal and the backward chain)."""
+    with and without the compiled kernels, and every array of the trace interval by interval (the
+    parallel systems' pedal compensation, the flags, the battery); the compiled runs through the one
+    compiled call (``braking_run``: split, ABS/EBD, pedal and the backward chain)."""
     cycle = _graded(get_cycle("us06"))
     settings = dataclasses.replace(urban.simulation, road_grip=mu,
                                    initial_soc=urban.simulation.initial_soc if soc0 is None else soc0)
@@ -141,15 +153,18 @@ def test_every_strategy_gives_the_same_kpis_compiled_or_not(urban, monkeypatch, 
         monkeypatch.setattr(kernels, "kernel", spy)
         monkeypatch.setattr(kernels, "compiled", spy_compiled)
         chains.clear()
-        fast = _kpis(simulate(urban, name, cycle, settings=settings))
+        fast_run = simulate(urban, name, cycle, settings=settings)
+        fast = _kpis(fast_run)
         assert "braking_run" in chains, name  # the heuristic's split ran inside the one compiled run
         monkeypatch.setattr(kernels, "kernel", real)
         monkeypatch.setattr(kernels, "compiled", real_compiled)
         monkeypatch.setenv("BLENDOPT_NO_JIT", "1")
-        ref = _kpis(simulate(urban, name, cycle, settings=settings))
+        ref_run = simulate(urban, name, cycle, settings=settings)
+        ref = _kpis(ref_run)
         monkeypatch.delenv("BLENDOPT_NO_JIT")
         for key in ref:
             assert fast[key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), (name, key)
+        _same_traces(fast_run.trace, ref_run.trace, name)
         events += ref["grip"] + ref["ece"] + ref["stability"]
     if mu < 1.0:
         assert events > 0  # the flags' branches were compared, not only their off state
@@ -166,6 +181,8 @@ def test_a_cycle_keeps_its_own_read_only_copy():
     assert cyc.speed_mps.max() == pytest.approx(14.5)  # ... the cycle's does not
     with pytest.raises(ValueError):
         cyc.speed_mps[3] = 1.0
+    with pytest.raises(ValueError):  # nor made writable again (the simulator knows a cycle by identity)
+        cyc.speed_mps.setflags(write=True)
     assert cyc.grade() is cyc.grade() and not cyc.grade().flags.writeable
     back = pickle.loads(pickle.dumps(cyc))  # a sweep's workers get cycles pickled: still read-only
     assert not back.speed_mps.flags.writeable and not back.time_s.flags.writeable
@@ -262,3 +279,25 @@ def test_compiled_regen_limits_are_the_motor_envelopes(name):
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(g, w, rtol=1e-13, atol=1e-12)
     assert np.ptp(want[0] + want[1]) > 100.0  # the envelope varies over the range (fade, power limit)
+
+
+def test_a_capacity_model_giving_scalars_runs_as_in_numpy(urban, monkeypatch):
+    """A regen capacity is any callable (speed, SoC) -> (front, rear); one giving scalars (a flat 3 kN
+    front capacity) must reach the compiled loops as arrays of the points' shape: the same KPIs and
+    trace as without numba, and regen within 3 kN on the front axle alone."""
+
+    def flat_front(speed_mps, soc):
+        return 3000.0, 0.0
+
+    cycle = get_cycle("nedc")
+    for name in ("series_ideal", "parallel"):
+        strategy = make_strategy(name, urban)
+        strategy.capacity = flat_front
+        fast = simulate(urban, strategy, cycle)
+        monkeypatch.setenv("BLENDOPT_NO_JIT", "1")
+        ref = simulate(urban, strategy, cycle)
+        monkeypatch.delenv("BLENDOPT_NO_JIT")
+        assert fast.kpis.braking_efficiency_pct == pytest.approx(ref.kpis.braking_efficiency_pct, rel=1e-9)
+        assert fast.kpis.braking_efficiency_pct > 10.0
+        assert 500.0 < fast.trace.regen_front_n.max() <= 3000.0 + 1e-9 and not fast.trace.regen_rear_n.any()
+        _same_traces(fast.trace, ref.trace, name)
