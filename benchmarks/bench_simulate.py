@@ -21,9 +21,10 @@ In one run, medians of interleaved repeats:
   compiled from source, as under PYTHONDONTWRITEBYTECODE=1), and peak memory;
 - the load average while it ran (``load_average_1_5_15``): wall times on a busy machine are not comparable,
   so ``cpu_time_s`` gives the same runs' median CPU time (process time; user + system for the CLI);
-- ``calibration_s``: a fixed numpy + Python workload timed at the start and at the end of the run. The
-  shared machine this was written on runs at two speeds some minutes apart (the same workload taking
-  1x or about 1.6x); a run whose calibration is high is a run in the slow state, for every key;
+- ``calibration_s``: a fixed numpy + Python workload timed at the start of the run, right before the six
+  strategies from scratch and the CLI, and at the end. The shared machine this was written on runs at two
+  speeds, switching within seconds (the same workload taking 1x or about 1.6x): a key measured next to a
+  high calibration was measured in the slow state;
 - ``backward_wltc_min_s`` / ``backward_wltc_all_min_s``: the fastest of the same repeats (less sensitive
   to the machine's state than the median).
 
@@ -268,6 +269,7 @@ def main() -> None:
     CPU["backward_wltc_s"] = {n: statistics.median(s) for n, s in cpu.items()}
     result["backward_wltc_cold_s"], _ = timed(lambda: simulate(problem, strategies["series_max_regen"], wltc),
                                               reps, cold=True, label="backward_wltc_cold_s")
+    calibration_six = calibration()  # the machine's speed right before the runs that most depend on it
     result["backward_wltc_all_s"], _ = timed(lambda: [simulate(problem, strategies[n], wltc) for n in names], reps,
                                              cold=True, label="backward_wltc_all_s")
     result["backward_wltc_all_min_s"] = MIN["last"]
@@ -287,11 +289,13 @@ def main() -> None:
     result["cost_per_sample_100x_over_1x"] = per_sample["100x"] / per_sample["1x"]
     result.update(kernel_speedups(problem, wltc, reps))
     fastsim_part(result, max(5, reps // 2))
+    calibration_cli = calibration()
     result["cli_braking_wall_s"] = cli_wall(3 if args.quick else 7)
     result["cli_braking_wall_no_bytecode_cache_s"] = cli_wall(3 if args.quick else 7, bytecode_cache=False)
     result["peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     result["load_average_1_5_15"] = [round(x, 2) for x in os.getloadavg()]
-    result["calibration_s"] = {"start": calibration_start, "end": calibration()}
+    result["calibration_s"] = {"start": calibration_start, "before_six": calibration_six,
+                               "before_cli": calibration_cli, "end": calibration()}
     result["cpu_time_s"] = CPU  # the same runs' CPU time, for a machine shared with other work
     if "fastsim_wltc_s" in CPU:
         result["cpu_speedup_backward_vs_fastsim_wltc"] = CPU["fastsim_wltc_s"] / CPU["blendopt_zoe_wltc_backward_s"]
