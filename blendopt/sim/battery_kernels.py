@@ -16,21 +16,28 @@ from blendopt import jit
 # pack formulas on floats (the same as blendopt.physics.battery; tests check they agree)
 
 
+def _ocv_slopes(soc_grid, ocv_grid):
+    # np.interp's form of the OCV table: E = E_lo + slope (s - s_lo) on each cell
+    slope = np.empty(soc_grid.shape[0] - 1)
+    for j in range(slope.shape[0]):
+        slope[j] = (ocv_grid[j + 1] - ocv_grid[j]) / (soc_grid[j + 1] - soc_grid[j])
+    return slope
+
+
 @jit.inline
-def _ocv(s, soc_grid, ocv_grid):
-    n = soc_grid.shape[0]
+def _ocv(s, lo, soc_grid, ocv_grid, slope):
+    # (pack OCV [V] at SoC s as np.interp, the cell soc_grid[lo] <= s < soc_grid[lo + 1] walked from lo: a
+    # trace's SoC moves little from one interval to the next)
+    m = soc_grid.shape[0]
     if s <= soc_grid[0]:
-        return ocv_grid[0]
-    if s >= soc_grid[n - 1]:
-        return ocv_grid[n - 1]
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if soc_grid[mid] <= s:
-            lo = mid
-        else:
-            hi = mid
-    return ocv_grid[lo] + (ocv_grid[hi] - ocv_grid[lo]) * (s - soc_grid[lo]) / (soc_grid[hi] - soc_grid[lo])
+        return ocv_grid[0], lo
+    if s >= soc_grid[m - 1]:
+        return ocv_grid[m - 1], lo
+    while lo > 0 and soc_grid[lo] > s:
+        lo -= 1
+    while lo < m - 2 and soc_grid[lo + 1] <= s:
+        lo += 1
+    return ocv_grid[lo] + slope[lo] * (s - soc_grid[lo]), lo
 
 
 @jit.inline
@@ -55,9 +62,14 @@ def _discharge_limit(s, e, p):
     return min((e - r * i) * i, p[9])
 
 
-def _current(e, r, power):
-    power = min(power, e * e / (4.0 * r))
-    return (e - math.sqrt(max(e * e - 4.0 * r * power, 0.0))) / (2.0 * r)
+@jit.inline
+def _current(e, r, half_inv_r, power):
+    # the R-int root: current [A] for terminal power [W] at OCV e [V], R [ohm], 1/(2 R); beyond the
+    # largest power E^2/(4 R) the current that gives it (the constant divisions as products)
+    e2 = e * e
+    if power > e2 * half_inv_r * 0.5:
+        power = e2 * half_inv_r * 0.5
+    return (e - math.sqrt(max(e2 - 4.0 * r * power, 0.0))) * half_inv_r
 
 
 def battery_recursion(start, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid, ocv_grid, pars,
@@ -97,23 +109,11 @@ def battery_recursion(start, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid
     soc[start] = s
     r = pars[0]
     q = pars[10]
-    m = soc_grid.shape[0]
-    lo = 0  # OCV bracket soc_grid[lo] <= s < soc_grid[lo + 1], walked from the last interval's (SoC moves little)
-    slope = np.empty(m - 1)  # np.interp's form: E = E_lo + slope (s - s_lo)
-    for j in range(m - 1):
-        slope[j] = (ocv_grid[j + 1] - ocv_grid[j]) / (soc_grid[j + 1] - soc_grid[j])
+    lo = 0  # the OCV cell, walked from the last interval's
+    slope = _ocv_slopes(soc_grid, ocv_grid)
     half_inv_r = 0.5 / r
     for k in range(start, n):
-        if s <= soc_grid[0]:
-            e = ocv_grid[0]
-        elif s >= soc_grid[m - 1]:
-            e = ocv_grid[m - 1]
-        else:  # the bracket _ocv's bisection finds, then its formula
-            while lo > 0 and soc_grid[lo] > s:
-                lo -= 1
-            while lo < m - 2 and soc_grid[lo + 1] <= s:
-                lo += 1
-            e = ocv_grid[lo] + slope[lo] * (s - soc_grid[lo])
+        e, lo = _ocv(s, lo, soc_grid, ocv_grid, slope)
         if has_cap[k] and p_cap[k] > _charge_limit(s, e, pars):
             return k
         power = p_base[k] + p_regen[k]
@@ -124,13 +124,7 @@ def battery_recursion(start, soc0, dt, p_base, p_regen, p_cap, has_cap, soc_grid
                 power = max(p_dis, min(power, 0.0))
                 limited[k] = True
         p_batt[k] = power
-        # the R-int root (_current), with the constant divisions as products
-        e2 = e * e
-        if power > e2 * half_inv_r * 0.5:
-            power_c = e2 * half_inv_r * 0.5
-        else:
-            power_c = power
-        i = (e - math.sqrt(max(e2 - 4.0 * r * power_c, 0.0))) * half_inv_r
+        i = _current(e, r, half_inv_r, power)
         current[k] = i
         voltage[k] = e - r * i
         s = s - i * (dt[k] / q)

@@ -29,6 +29,7 @@ from blendopt.sim.battery_kernels import (  # noqa: F401  (the kernels' home bef
     _current,
     _discharge_limit,
     _ocv,
+    _ocv_slopes,
     battery_inputs,
     battery_outputs,
     battery_recursion,
@@ -36,6 +37,7 @@ from blendopt.sim.battery_kernels import (  # noqa: F401  (the kernels' home bef
 )
 from blendopt.sim.trace_kernels import (  # noqa: F401
     N_SUMS,
+    _add_regen_power,
     _axis_index,
     _axis_walk,
     _regen_power,
@@ -201,7 +203,7 @@ def kernel(name: str):
     return compiled(name)
 
 
-HELPERS = {"_ocv": _ocv, "_charge_limit": _charge_limit, "_discharge_limit": _discharge_limit, "_current": _current,
+HELPERS = {"_ocv_slopes": _ocv_slopes, "_ocv": _ocv, "_charge_limit": _charge_limit, "_discharge_limit": _discharge_limit, "_current": _current,
            "_lap_accel": _lap_accel, "_axis_index": _axis_index, "_axis_walk": _axis_walk,
            "_unit_constants": _unit_constants, "_unit_power_at": _unit_power_at, **motion_kernels.HELPERS}
 # the chain backward_run calls (after the helpers above, which they call), and the strategies' loops
@@ -209,7 +211,7 @@ HELPERS = {"_ocv": _ocv, "_charge_limit": _charge_limit, "_discharge_limit": _di
 HELPERS.update(strategy_kernels.CHAIN)
 HELPERS.update({"unit_power": unit_power, "battery_inputs": battery_inputs, "battery_recursion": battery_recursion,
                 "battery_outputs": battery_outputs, "braking_trace": braking_trace, "trace_sums": trace_sums,
-                "_regen_power": _regen_power, "backward_run": backward_run})
+                "_add_regen_power": _add_regen_power, "_regen_power": _regen_power, "backward_run": backward_run})
 
 
 def compiled(name: str):

@@ -329,27 +329,25 @@ def braking_trace(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, road_b, vb, cos_b, s
 # a backward run after the strategy's split, in one call (blendopt.sim.simulate.evaluate_motion's common path)
 
 
+def _add_regen_power(force, vb, unit, sp, tq, eta, neg, part, out):
+    # one axle's unit: its DC power at the negated (regen) tyre force added to ``out``
+    for j in range(vb.shape[0]):
+        neg[j] = -force[j]
+    unit_power(neg, vb, unit, sp, tq, eta, part)
+    for j in range(vb.shape[0]):
+        out[j] += part[j]
+
+
 def _regen_power(rfb, rrb, vb, has_f, unit_f, sp_f, tq_f, eta_f, has_r, unit_r, sp_r, tq_r, eta_r, out):
     # _regen_dc_w: each axle with a unit adds its DC power at the negated (regen) tyre force
     nb = vb.shape[0]
-    neg = np.empty(nb)
-    part = np.empty(nb)
+    neg, part = np.empty(nb), np.empty(nb)
     for j in range(nb):
         out[j] = 0.0
-    first = True
     if has_f:
-        for j in range(nb):
-            neg[j] = -rfb[j]
-        unit_power(neg, vb, unit_f, sp_f, tq_f, eta_f, part)
-        for j in range(nb):
-            out[j] = part[j]
-        first = False
+        _add_regen_power(rfb, vb, unit_f, sp_f, tq_f, eta_f, neg, part, out)
     if has_r:
-        for j in range(nb):
-            neg[j] = -rrb[j]
-        unit_power(neg, vb, unit_r, sp_r, tq_r, eta_r, part)
-        for j in range(nb):
-            out[j] = part[j] if first else out[j] + part[j]
+        _add_regen_power(rrb, vb, unit_r, sp_r, tq_r, eta_r, neg, part, out)
 
 
 def backward_run(idx, ffb, frb, rfb, rrb, unmet_b, grip_b, vb, road_b, cos_b, sin_b, flag_pars,

@@ -55,17 +55,19 @@ def test_kernel_pack_formulas_match_the_battery_module(urban):
     blendopt.physics.battery (itself checked against closed forms in test_closed_forms)."""
     b = urban.battery
     soc_grid, ocv_grid, pars = kernels.pack_parameters(b)
+    slope = kernels._ocv_slopes(soc_grid, ocv_grid)
     rng = np.random.default_rng(3)
+    lo = 0  # walked from one point to the next, as the recursion does (the points here jump anywhere)
     for s in np.concatenate([rng.uniform(0.0, 1.0, 200), [0.0, b.discharge_min_soc, b.regen_full_below_soc,
                                                             b.regen_max_soc, 1.0]]):
-        e = kernels._ocv(s, soc_grid, ocv_grid)
+        e, lo = kernels._ocv(s, lo, soc_grid, ocv_grid, slope)
         assert e == pytest.approx(float(bat.ocv_v(b, np.array([s]))[0]), rel=1e-12)
         assert kernels._charge_limit(s, e, pars) == pytest.approx(
             float(bat.max_charge_power_w(b, np.array([s]))[0]), rel=1e-12, abs=1e-9)
         assert kernels._discharge_limit(s, e, pars) == pytest.approx(
             float(bat.max_discharge_power_w(b, np.array([s]))[0]), rel=1e-12, abs=1e-9)
         for p in (-40e3, -1e3, 0.0, 5e3, 60e3):
-            assert kernels._current(e, pars[0], p) == pytest.approx(
+            assert kernels._current(e, pars[0], 0.5 / pars[0], p) == pytest.approx(
                 float(bat.current_for_power_a(b, np.array([s]), np.array([p]))[0]), rel=1e-12, abs=1e-12)
 
 
