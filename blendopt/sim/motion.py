@@ -88,7 +88,9 @@ class _Motion:
     """
 
     def __init__(self, problem, model, t, v, grade, mu):
-        g_samples = np.broadcast_to(np.asarray(grade, dtype=float), t.shape)
+        g_samples = np.asarray(grade, dtype=float)
+        if g_samples.shape != t.shape:  # (a scalar grade: np.broadcast_to is a few microseconds of Python)
+            g_samples = np.broadcast_to(g_samples, t.shape)
         self.t, self.v = t, v
         self.n = t.size - 1
         pt = problem.powertrain
@@ -193,13 +195,23 @@ class _Motion:
                 motor_cap = cap(self.vb, np.full(self.vb.shape, soc0))
                 p_cap = None
             # the points' shape (a capacity model may give scalars) and contiguous, as the compiled loops read them
-            motor_cap = tuple(np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), self.vb.shape))
-                              for x in motor_cap)
+            motor_cap = tuple(_points_shaped(x, self.vb.shape) for x in motor_cap)
             for x in (*motor_cap, p_cap):
                 if x is not None:
                     x.setflags(write=False)
             hit = self._capacity[key] = (cap, motor_cap, p_cap)  # the capacity object held: its id stays unique
         return hit[1], hit[2]
+
+
+def _points_shaped(x, shape) -> np.ndarray:
+    """``x`` as a contiguous float array of the braking points' ``shape`` (broadcast only when it is not), never
+    the caller's own array (the motion makes it read-only)."""
+    given = x
+    x = np.asarray(x, dtype=float)
+    if x.shape != shape:
+        x = np.broadcast_to(x, shape)
+    x = np.ascontiguousarray(x)
+    return x.view() if x is given else x
 
 
 _MOTIONS: dict = {}

@@ -301,3 +301,23 @@ def test_a_capacity_model_giving_scalars_runs_as_in_numpy(urban, monkeypatch):
         assert fast.kpis.braking_efficiency_pct > 10.0
         assert 500.0 < fast.trace.regen_front_n.max() <= 3000.0 + 1e-9 and not fast.trace.regen_rear_n.any()
         _same_traces(fast.trace, ref.trace, name)
+
+
+def test_a_capacity_models_own_arrays_stay_writable(urban):
+    """The motion keeps a capacity's arrays read-only (strategies share them); a capacity model handing out
+    arrays it holds (of the points' shape already) must get them back as it gave them, writable, and its
+    regen must follow them (a flat 2 kN front capacity)."""
+    held = {}
+
+    def stored(speed_mps, soc):
+        if "front" not in held or held["front"].shape != np.shape(speed_mps):
+            held["front"] = np.full(np.shape(speed_mps), 2000.0)
+            held["rear"] = np.zeros(np.shape(speed_mps))
+        return held["front"], held["rear"]
+
+    strategy = make_strategy("series_ideal", urban)
+    strategy.capacity = stored
+    result = simulate(urban, strategy, get_cycle("nedc"))
+    assert held["front"].flags.writeable and held["rear"].flags.writeable
+    held["front"][:] = 2000.0  # (raises if the motion had made it read-only)
+    assert 500.0 < result.trace.regen_front_n.max() <= 2000.0 + 1e-9 and not result.trace.regen_rear_n.any()
