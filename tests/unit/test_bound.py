@@ -15,7 +15,8 @@ import pytest
 import blendopt
 from blendopt.cli.main import main
 from blendopt.cycles import Cycle, builtin_names, get_cycle
-from blendopt.design import bound
+from blendopt.design import bound, envelopes
+from blendopt.design import demand as bound_demand
 from blendopt.errors import BlendoptError
 from blendopt.params import EfficiencyMap
 from blendopt.physics import battery as bat
@@ -226,7 +227,7 @@ def test_power_envelope_lies_above_the_map_and_touches_it_at_the_ends(problems):
     v = rng.uniform(1.0, 45.0, 60)
     for unit in pt.units:
         rmax = ptm.unit_regen_force_limit_n(unit, v, pt.wheel_radius_m) * rng.uniform(0.05, 1.0, v.size)
-        env = bound.regen_power_envelope(unit, v, rmax, pt.wheel_radius_m)
+        env = envelopes.regen_power_envelope(unit, v, rmax, pt.wheel_radius_m)
         x = rmax[:, None] * np.linspace(0.0, 1.0, 4001)[None, :]
         exact = -ptm.unit_electrical_power_w(unit, -x, v[:, None], pt.wheel_radius_m)
         upper = np.min(env.slope_w_per_n[:, None, :] * x[:, :, None] + env.intercept_w[:, None, :], axis=2)
@@ -248,9 +249,9 @@ def test_step_maximum_against_brute_force(problems):
     tot = np.minimum(d, rng.uniform(2000.0, 8000.0, v.size))
     phi = 0.737
     kb = (phi, phi * 0.0 - phi * d + d * 0.6, d * 0.95 - phi * d)  # 0.6 D <= F_1 <= 0.95 D on the K_b line
-    cf, cr = bound.unit_power_cells(front, v, r), bound.unit_power_cells(rear, v, r)
+    cf, cr = envelopes.unit_power_cells(front, v, r), envelopes.unit_power_cells(rear, v, r)
     for line in (None, kb):
-        smax, xs, ys = bound.step_power_max(cf, cr, ux, uy, tot, line)
+        smax, xs, ys = envelopes.step_power_max(cf, cr, ux, uy, tot, line)
         n = 401
         gx = ux[:, None, None] * np.linspace(0, 1, n)[None, :, None]
         gy = uy[:, None, None] * np.linspace(0, 1, n)[None, None, :]
@@ -275,7 +276,7 @@ def test_step_maximum_against_brute_force(problems):
 
 def test_charge_envelope_lies_above_the_charge_limit(problems):
     battery = problems["urban_fwd"].battery
-    env = bound.charge_power_envelope(battery, 0.5, 0.8)
+    env = envelopes.charge_power_envelope(battery, 0.5, 0.8)
     s = np.linspace(0.5, 0.8, 30001)
     exact = bat.max_charge_power_w(battery, s)
     assert np.all(env(s) >= exact - 1e-9)
@@ -286,9 +287,9 @@ def test_soc_corridor_holds_every_simulated_trajectory(problems):
     problem = problems["urban_fwd"]
     cycle = get_cycle("us06")
     model = VehicleModel.from_problem(problem)
-    demand = bound.cycle_demand(problem, cycle, model)
+    demand = bound_demand.cycle_demand(problem, cycle, model)
     cap = np.full(demand.dt_s.size, 80e3)
-    corr = bound.soc_corridor(problem.battery, demand, cap, problem.simulation.initial_soc, 0.0)
+    corr = envelopes.soc_corridor(problem.battery, demand, cap, problem.simulation.initial_soc, 0.0)
     for s in strategy_names(problem):
         soc = simulate(problem, s, cycle).trace.soc
         assert np.all(soc >= corr.floor - 1e-12) and np.all(soc <= corr.ceil + 1e-12), s
@@ -299,7 +300,7 @@ def test_demand_matches_the_simulator(problems):
     for problem in problems.values():
         cycle = get_cycle("wltc3b")
         model = VehicleModel.from_problem(problem)
-        demand = bound.cycle_demand(problem, cycle, model)
+        demand = bound_demand.cycle_demand(problem, cycle, model)
         wp = wheel_force(model, cycle.time_s, cycle.speed_mps, cycle.grade())
         assert np.allclose(demand.brake_force_n, np.maximum(-wp.force_n, 0.0), rtol=0, atol=1e-9)
         tr = simulate(problem, "friction", cycle).trace
@@ -314,7 +315,7 @@ def test_axle_interval_rules(problems):
     reg = problem.regulation
     z = np.array([0.05, 0.12, 0.3, 0.6, 0.7])
     d = z * model.weight_n
-    iv = bound.front_force_interval(model, reg, d, 0.0, 0.0, 1.0)
+    iv = bound_demand.front_force_interval(model, reg, d, 0.0, 0.0, 1.0)
     w, h, l = model.weight_n, model.h_m, model.l_m
     n1, n2 = w * (model.b_m + z * h) / l, w * (model.a_m - z * h) / l
     k = np.maximum(0.2 + (z - 0.1) / 0.85, 0.2)  # eq. 1.13 read for every k: largest utilisation up to z = 0.61
@@ -325,10 +326,10 @@ def test_axle_interval_rules(problems):
     assert iv.hi_n[2] == pytest.approx(k[2] * n1[2]) and iv.hi_n[3] == pytest.approx(k[3] * n1[3])
     assert iv.hi_n[4] == pytest.approx(min(d[4], fz1[4]))  # 0.7 g: past the rule's rates, front grip only
     assert iv.exact.all()
-    always = bound.front_force_interval(model, reg, d, 0.0, 0.0, 1.0, stability="every")
+    always = bound_demand.front_force_interval(model, reg, d, 0.0, 0.0, 1.0, stability="every")
     fz1p, fz2p = model.axle_loads_n((d + model.road_load_n(0.0)) / model.mass_kg)
     assert np.all(always.lo_n >= d * fz1p / (fz1p + fz2p) - 1e-9)
-    wet = bound.front_force_interval(model, reg, np.array([1.2 * model.weight_n]), 0.0, 0.0, 1.0)
+    wet = bound_demand.front_force_interval(model, reg, np.array([1.2 * model.weight_n]), 0.0, 0.0, 1.0)
     assert wet.over_grip[0] and wet.brake_force_n[0] == pytest.approx(model.weight_n)
 
 
@@ -516,10 +517,10 @@ def test_soc_dynamics_hold_every_simulated_trajectory(problems):
         settings = dataclasses.replace(problem.simulation, initial_soc=0.79)
         cycle = get_cycle("us06")
         model = VehicleModel.from_problem(problem)
-        demand = bound.cycle_demand(problem, cycle, model)
+        demand = bound_demand.cycle_demand(problem, cycle, model)
         idx = np.nonzero(demand.braking)[0]
         ycap = np.full(idx.size, 200e3)
-        corridor = bound.soc_corridor(problem.battery, demand, bound._full(demand, idx, ycap), 0.79, 0.0)
+        corridor = envelopes.soc_corridor(problem.battery, demand, bound._full(demand, idx, ycap), 0.79, 0.0)
         sigma, stored = cp.Variable(idx.size), cp.Variable(idx.size)
         cons = bound._soc_dynamics(problem.battery, demand, idx, corridor, ycap, 0.0, 0.79, sigma, stored)
         for s in strategy_names(problem):
@@ -639,7 +640,7 @@ def test_stability_rule_names_match_the_design_option():
     # the bound's rules carry the names of [design] stability_margin; 'always' (old name) reads as 'every'
     from blendopt.params import STABILITY_MARGINS
 
-    assert set(bound.STABILITY_RULES) == set(STABILITY_MARGINS)
-    assert bound._stability_rule("always") == "every"
+    assert set(bound_demand.STABILITY_RULES) == set(STABILITY_MARGINS)
+    assert bound_demand._stability_rule("always") == "every"
     with pytest.raises(BlendoptError, match="stability: expected one of regulation, every"):
-        bound._stability_rule("sometimes")
+        bound_demand._stability_rule("sometimes")
