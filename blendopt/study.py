@@ -1100,7 +1100,7 @@ def _fsae_differences(res: StudyResult) -> list[str]:
                          f"{best.strategy}'s {best.kpis.braking_efficiency_pct:.2f} %: both are bound by the pack's "
                          "charge limit in most braking intervals; the table gains where it can choose the axle whose "
                          "motors work more efficiently and loses regen in the cells next to the grip limit, where "
-                         "the design keeps friction alone on the 70:30 line (blendopt.design.grid.grip_edge_tightening).")
+                         "the design keeps friction alone on the 70:30 line (blendopt.design.backoff.grip_edge_tightening).")
     lines = [f"- {i}" for i in items]
     lines += ["- The thesis' remaining inputs (its drivers' pedal traces, AMK's map, the pack's real build) are not "
               "public; every value this problem assumes is documented beside it in the problem file.", ""]

@@ -156,7 +156,7 @@ def smooth_table(problem, table, weight_w_per_n2: float, check_points: int | Non
                               stored_power_w=stored.reshape(shape), gap_w=(upper.ravel() - stored).reshape(shape),
                               meta=new_meta)
     pts = check_points if check_points is not None else (problem.design.check_points if problem.design else 100_000)
-    from blendopt.design.grid import FINAL_SEED
+    from blendopt.design.backoff import FINAL_SEED
 
     out.meta["check"] = {**check_table(problem, out, pts, seed=FINAL_SEED + 1).summary(), "seed": FINAL_SEED + 1}
     out.meta["certification"] = out.certification(float(d.get("gap_tol_w", 1.0)), float(d.get("gap_tol_rel", 1e-3)))

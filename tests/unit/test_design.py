@@ -149,7 +149,7 @@ def test_backoff_converges_and_the_final_check_finds_nothing_over_1_n(small_tabl
 def test_backoff_spreads_a_margin_over_the_axes_its_rule_does_not_depend_on():
     """A battery violation inside the box speed [10, 20] km/h x SoC [0.7, 0.8]: its margin lands on the four
     (speed, SoC) corners at every deceleration and grip node and nowhere else; the larger of two adds wins."""
-    from blendopt.design.grid import _spread_margin
+    from blendopt.design.backoff import _spread_margin
     from blendopt.lut import Axis
 
     axes = (Axis("decel_g", "g", np.array([0.0, 0.5, 1.0]), "low"),
