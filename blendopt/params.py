@@ -15,8 +15,9 @@ parameters is in :mod:`blendopt.physics`.
 
 from __future__ import annotations
 
+import hashlib
 import math
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from typing import Any
 
 import numpy as np
@@ -809,9 +810,11 @@ class Problem:
     """Everything one problem file defines (SI units).
 
     Built by :func:`blendopt.problem.load_problem`; ``resolved`` maps every file
-    key to the value used and its unit (``blendopt problem show``), and
-    ``digest`` is the SHA-256 of the resolved parameters and the data files
-    they name (the provenance of designed tables).
+    key to the value used and its unit (``blendopt problem show``: as the file
+    gave them, also in a problem changed afterwards with ``dataclasses.replace``),
+    and ``digest`` is the SHA-256 of its parameters (:func:`parameter_digest`,
+    computed on construction, so a changed problem gets its own): the identity
+    designed tables are cached and checked by, and their provenance.
     """
 
     name: str
@@ -828,6 +831,78 @@ class Problem:
     design: DesignParams | None = None
     cycles: tuple[str, ...] = ()
     resolved: dict[str, Any] = field(default_factory=dict)
-    digest: str = ""
+    digest: str = field(init=False, default="")  # parameter_digest(self), set on construction
     warnings: tuple[str, ...] = ()
     lapsim: LapSimParams | None = None  # Formula Student (issue 12): [lapsim]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "digest", parameter_digest(self))
+
+
+# the fields of a Problem that are not parameters: they change no design, run or table
+_NOT_PARAMETERS = frozenset({"name", "description", "source_file", "cycles", "resolved", "digest", "warnings"})
+
+
+def parameter_digest(problem: Problem) -> str:
+    """SHA-256 (hex) of a problem's parameters.
+
+    Every field of every parameter dataclass the problem holds (vehicle, brakes, regulation, strategies,
+    powertrain with its motors' maps, battery with its OCV table, simulation, design, lap simulation):
+    numbers exactly (floats by their bits), arrays by dtype, shape and bytes, nested classes by name and
+    field. Not its name, description, file, cycle list, resolved keys or warnings, which change no design
+    and no run: two problems with the same parameters share a digest, and any changed number gives
+    another one (a sweep's variants built with ``dataclasses.replace`` each get their own).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem [-].
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+    """
+    h = hashlib.sha256(b"blendopt.problem.v1;")
+    _feed(h, {f.name: getattr(problem, f.name) for f in fields(problem) if f.name not in _NOT_PARAMETERS})
+    return h.hexdigest()
+
+
+def _feed(h, x) -> None:
+    """One value into a digest, canonically (type-tagged, lengths and nesting delimited)."""
+    if x is None:
+        h.update(b"none;")
+    elif isinstance(x, (bool, np.bool_)):
+        h.update(b"bool:%d;" % bool(x))
+    elif isinstance(x, (int, np.integer)):
+        h.update(b"int:%d;" % int(x))
+    elif isinstance(x, (float, np.floating)):
+        h.update(f"float:{float(x).hex()};".encode())
+    elif isinstance(x, str):
+        h.update(b"str:%d:" % len(x) + x.encode() + b";")
+    elif isinstance(x, np.ndarray):
+        a = np.ascontiguousarray(x)
+        h.update(f"array:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    elif isinstance(x, (tuple, list)):
+        h.update(b"seq:%d(" % len(x))
+        for v in x:
+            _feed(h, v)
+        h.update(b")")
+    elif isinstance(x, dict):
+        h.update(b"map:%d{" % len(x))
+        for k in sorted(x, key=str):
+            _feed(h, k)
+            _feed(h, x[k])
+        h.update(b"}")
+    elif is_dataclass(x) and not isinstance(x, type):
+        h.update(f"{type(x).__module__}.{type(x).__qualname__}{{".encode())
+        for f in fields(x):
+            h.update(f.name.encode() + b"=")
+            _feed(h, getattr(x, f.name))
+        h.update(b"}")
+    elif hasattr(x, "__dict__") and not callable(x):  # a plain attribute object (types.SimpleNamespace)
+        h.update(f"{type(x).__module__}.{type(x).__qualname__}".encode())
+        _feed(h, vars(x))
+    else:
+        raise TypeError(f"parameter_digest: a {type(x).__name__} is not a parameter value")

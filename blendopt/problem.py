@@ -13,8 +13,6 @@ strictly (errors name the problem file, the key and the data file's line).
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import tomllib
 from dataclasses import MISSING, dataclass, fields
@@ -330,7 +328,7 @@ def build(t: Table, cls: type, **values: Any) -> Any:
 # ---------------------------------------------------------------------------
 
 
-def data_file(t: Table, name_key: str, subdir: str, used: list[Path]) -> Path:
+def data_file(t: Table, name_key: str, subdir: str) -> Path:
     """A data file named in the problem: in the problem's folder (or below), else the package data.
 
     Paths leading anywhere else are refused, so a problem file cannot make
@@ -349,7 +347,6 @@ def data_file(t: Table, name_key: str, subdir: str, used: list[Path]) -> Path:
         except (OSError, ValueError):
             inside = False
         if inside and resolved.is_file():
-            used.append(resolved)
             return resolved
     raise t.error(name_key, f"expected a data file in the problem's folder ({base}) or the package's data/{subdir}, "
                             f"got {short(name)}")
@@ -568,7 +565,7 @@ def _source_corner(t: Table, key: str, path: Path) -> tuple[float, float]:
     return t_peak, p_max / t_peak * 60 / (2 * math.pi)
 
 
-def _efficiency_map(t: Table, peak_torque_nm: float, base_speed_rpm: float, used: list[Path]) -> EfficiencyMap:
+def _efficiency_map(t: Table, peak_torque_nm: float, base_speed_rpm: float) -> EfficiencyMap:
     if t.has("constant"):
         t.expect(("constant",))
         eta = t.number("constant", "-")
@@ -576,7 +573,7 @@ def _efficiency_map(t: Table, peak_torque_nm: float, base_speed_rpm: float, used
             raise t.error("constant", f"expected an efficiency in (0, 1] [-], got {short(eta)}")
         return EfficiencyMap.constant(eta)
     t.expect(("file", "limits_file", "scaling", "beyond"))
-    path = data_file(t, "file", "motors", used)
+    path = data_file(t, "file", "motors")
     scaling = t.string("scaling", choices=("base_speed", "none"))
     beyond = t.string("beyond", "edge", choices=("edge", "cap", "extend"))
     header, rows = _read_table(t, "file", path, 2, 3)
@@ -586,7 +583,7 @@ def _efficiency_map(t: Table, peak_torque_nm: float, base_speed_rpm: float, used
         raise t.error("file", f"{path.name}: expected the header to list the torques [N m] after the first column") from None
     speed, eta = rows[:, 0], rows[:, 1:]
     if scaling == "base_speed":
-        limits = data_file(t, "limits_file", "motors", used)
+        limits = data_file(t, "limits_file", "motors")
         src_t, src_n = _source_corner(t, "limits_file", limits)
         ts, ns = peak_torque_nm / src_t, base_speed_rpm / src_n
         note = (f"{path.name} scaled: torque x {ts:.4f} (peak {src_t:g} -> {peak_torque_nm:g} N m), "
@@ -602,13 +599,13 @@ def _efficiency_map(t: Table, peak_torque_nm: float, base_speed_rpm: float, used
         raise t.error("file", f"{path.name}: expected {exc.expected} (rows speed [rpm], columns torque [N m])") from None
 
 
-def _motors(t: Table, resolved: dict, used: list[Path]) -> dict[str, Motor]:
+def _motors(t: Table, resolved: dict) -> dict[str, Motor]:
     motors = {}
     for name, mt in t_subtables(t):
         mt.expect(_keys_of(Motor) | {"efficiency_map"})
         # read the envelope before the map: the map's scaling needs checked values
         probe = read_quantities(mt, Motor, resolved, name=name, efficiency=EfficiencyMap.constant(1.0))
-        emap = _efficiency_map(mt.table("efficiency_map"), probe.peak_torque_nm, probe.base_speed_rpm, used)
+        emap = _efficiency_map(mt.table("efficiency_map"), probe.peak_torque_nm, probe.base_speed_rpm)
         motors[name] = build(mt, Motor, **{f.name: getattr(probe, f.name) for f in fields(Motor) if f.name != "efficiency"},
                              efficiency=emap)
     return motors
@@ -634,12 +631,12 @@ def _powertrain(t: Table, motors: dict[str, Motor], vehicle: Vehicle, resolved: 
     return build(t, Powertrain, units=tuple(units), wheel_radius_m=vehicle.wheel_radius_m)
 
 
-def _battery(t: Table, resolved: dict, used: list[Path]) -> Battery:
+def _battery(t: Table, resolved: dict) -> Battery:
     t.expect(_keys_of(Battery))
     ct = t.table("cell")
     ct.expect({k.key.split(".")[1] for k in KEYS[Battery] if k.key.startswith("cell.")} | {"ocv_file"})
     t.table("soc_window").expect({k.key.split(".")[1] for k in KEYS[Battery] if k.key.startswith("soc_window.")})
-    path = data_file(ct, "ocv_file", "cells", used)
+    path = data_file(ct, "ocv_file", "cells")
     header, rows = _read_table(ct, "ocv_file", path, 2, 2)
     soc = rows[:, 0]
     if "pct" in header[0].lower() or "%" in header[0] or soc.max() > 1.5:
@@ -721,8 +718,8 @@ def load_problem(spec: str | Path) -> Problem:
     -------
     Problem
         The validated parameters (SI units), with ``resolved`` (every key as
-        written, its value and unit) and ``digest`` (SHA-256 of the resolved
-        parameters and the data files used).
+        written, its value and unit) and ``digest`` (SHA-256 of the parameters,
+        :func:`blendopt.params.parameter_digest`).
 
     Raises
     ------
@@ -828,7 +825,6 @@ def problem_from_dict(data: dict[str, Any], file: str = "<problem>", bases: tupl
     root = Table(file, "", data, bases)
     root.expect(SECTIONS)
     resolved: dict[str, Any] = {}
-    used: list[Path] = []
     name, description, cycles = _problem_meta(root.table("problem"), resolved)
     env = _environment(root.table("environment"), resolved)
     vehicle = _vehicle(root.table("vehicle"), resolved)
@@ -836,27 +832,18 @@ def problem_from_dict(data: dict[str, Any], file: str = "<problem>", bases: tupl
     regulation = _regulation(root.table("regulation"), resolved)
     strategies = _strategies(root.table("strategies", {}), resolved)
     simulation = _simulation(root.table("simulation"), resolved) if root.has("simulation") else None
-    motors = _motors(root.table("motors"), resolved, used) if root.has("motors") else {}
+    motors = _motors(root.table("motors"), resolved) if root.has("motors") else {}
     powertrain = None
     if root.has("powertrain"):
         powertrain = _powertrain(root.table("powertrain"), motors, vehicle, resolved)
     elif motors:
         raise ProblemError(file, "powertrain", "missing: [motors] are defined but no [[powertrain.drive_units]] uses them")
-    battery = _battery(root.table("battery"), resolved, used) if root.has("battery") else None
+    battery = _battery(root.table("battery"), resolved) if root.has("battery") else None
     lapsim = _lapsim(root.table("lapsim"), resolved) if root.has("lapsim") else None  # Formula Student (issue 12)
     design = _design(root.table("design"), resolved) if root.has("design") else None
-    digest = _digest(resolved, used)
     warnings = tuple(w for m in motors.values() for w in m.map_coverage_warnings())
     return Problem(name=name, description=description, source_file=file, environment=env, vehicle=vehicle,
                    brakes=brakes, regulation=regulation, strategies=strategies, powertrain=powertrain,
                    battery=battery, simulation=simulation, design=design, cycles=cycles, resolved=resolved,
-                   digest=digest, warnings=warnings, lapsim=lapsim)
+                   warnings=warnings, lapsim=lapsim)
 
-
-def _digest(resolved: dict, used: list[Path]) -> str:
-    h = hashlib.sha256()
-    h.update(json.dumps(resolved, sort_keys=True, default=str).encode())
-    for p in sorted(set(used)):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()

@@ -369,16 +369,25 @@ def test_optimal_strategies_are_registered_and_need_a_table_of_their_architectur
 
 def test_table_on_the_fly_is_cached_by_problem_digest(tmp_path, monkeypatch):
     from blendopt.design.cache import cache_dir, cached_table
+    from blendopt.errors import BlendoptError
+    from blendopt.strategies import make_strategy
 
     monkeypatch.setenv("BLENDOPT_CACHE", str(tmp_path / "cache"))
     pb = coarse(tmp_path, "urban_fwd", step=0.2, speeds="[0.0, 60.0]", soc="[0.5, 0.6]", mu="[0.6, 1.0]")
     assert cache_dir() == tmp_path / "cache"
     t1 = cached_table(pb, "series")
     files = list((tmp_path / "cache").glob("*.json"))
-    assert len(files) == 1 and pb.digest[:0] == ""
+    assert len(files) == 1 and pb.digest[:12] in files[0].read_text()
     t2 = cached_table(pb, "series")
     assert t2.digest() == t1.digest()
     assert files[0].stat().st_mtime == list((tmp_path / "cache").glob("*.json"))[0].stat().st_mtime
+    # a variant (a sweep's: one number changed with dataclasses.replace) is not served the base car's table
+    variant = dataclasses.replace(pb, vehicle=dataclasses.replace(pb.vehicle, wheel_radius_m=0.33))
+    with pytest.raises(BlendoptError, match="other parameters"):
+        make_strategy("optimal_series", variant, table=t1)
+    t3 = cached_table(variant, "series")
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 2
+    assert t3.meta["problem_digest"] == variant.digest != t1.meta["problem_digest"]
 
 
 def test_cli_design_writes_json_and_csv_and_simulate_reads_it(tmp_path, capsys, monkeypatch):

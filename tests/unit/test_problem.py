@@ -32,3 +32,29 @@ def test_resolved_keys_are_quoted_as_written():
     assert p.resolved["motors.em80.peak_power_kw"] == {"value": 80.0, "unit": "kW", "field": "Motor.peak_power_w"}
     assert p.resolved["battery.cell.capacity_ah"]["value"] == 56.3
     assert p.powertrain.units[0].motor.peak_power_w == 80e3
+
+
+def test_the_digest_follows_the_parameters_not_the_file():
+    """Designed tables are cached and checked by the digest, so it must change with any number that can change
+    a design or a run, also in a problem changed with dataclasses.replace (a sweep's variant), and only then."""
+    import dataclasses
+
+    import numpy as np
+
+    p = load_problem("urban_fwd")
+    assert load_problem("urban_fwd").digest == p.digest and len(p.digest) == 64
+    assert dataclasses.replace(p, name="renamed", description="x", cycles=()).digest == p.digest
+    radius = dataclasses.replace(p, vehicle=dataclasses.replace(p.vehicle, wheel_radius_m=0.33))
+    assert radius.digest != p.digest
+    assert dataclasses.replace(radius, vehicle=p.vehicle).digest == p.digest  # the same numbers again
+    motor = p.powertrain.units[0].motor
+    eta = motor.efficiency.eta.copy()
+    eta[3, 4] = np.nextafter(eta[3, 4], 0.0)  # one map cell, one ulp
+    emap = dataclasses.replace(motor.efficiency, eta=eta)
+    unit = dataclasses.replace(p.powertrain.units[0], motor=dataclasses.replace(motor, efficiency=emap))
+    assert dataclasses.replace(p, powertrain=dataclasses.replace(p.powertrain, units=(unit,))).digest != p.digest
+    parallel = dataclasses.replace(p.strategies["parallel"], fade_cap_n=p.strategies["parallel"].fade_cap_n + 1.0)
+    assert dataclasses.replace(p, strategies={**p.strategies, "parallel": parallel}).digest != p.digest
+    assert dataclasses.replace(p, battery=None).digest != p.digest
+    with pytest.raises(ValueError, match="digest"):
+        dataclasses.replace(p, digest="0" * 64)  # computed, never given
