@@ -8,6 +8,10 @@ class BlendoptError(Exception):
     """Base class of all user-facing errors (one-line message, exit status 2)."""
 
 
+class BlendoptWarning(UserWarning):
+    """A result that stands but should not be quoted as it is (the CLI prints it as ``blendopt: warning: ...``)."""
+
+
 class ParameterError(BlendoptError, ValueError):
     """An impossible parameter value in a dataclass.
 

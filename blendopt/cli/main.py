@@ -11,9 +11,10 @@ import argparse
 import importlib
 import math
 import sys
+import warnings
 
 from blendopt._version import __version__
-from blendopt.errors import BlendoptError
+from blendopt.errors import BlendoptError, BlendoptWarning
 
 STRATEGY_NAMES = ("friction", "parallel", "parallel_basic", "series_ideal", "series_fwd", "series_max_regen",
                   "accel_pedal", "brake_0p6g", "brake_0p8g", "optimal_series", "optimal_parallel")
@@ -299,6 +300,14 @@ def _whole(lo: int, hi: int):
 
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (2 for any user error)."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, BlendoptWarning):
+            print(f"blendopt: warning: {message}", file=sys.stderr)
+        else:
+            _show_warning(message, category, filename, lineno, file, line)
+
+    _show_warning = warnings.showwarning
+    warnings.showwarning = show
     try:
         words = sys.argv[1:] if argv is None else list(argv)
         args = build_parser(words[0] if words and words[0] in COMMANDS else None).parse_args(words)
@@ -315,6 +324,8 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    finally:
+        warnings.showwarning = _show_warning
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -208,10 +208,16 @@ def kpis_frame(results) -> object:
 
 @dataclass
 class SimResult:
-    """One strategy on one cycle: the trace and the KPIs."""
+    """One strategy on one cycle: the trace and the KPIs.
+
+    ``forward_settled`` (forward mode only, None in backward mode): whether the driver's battery limit
+    settled (:func:`blendopt.sim.simulate.forward_motion`); a run where it did not also gives a
+    :class:`~blendopt.errors.BlendoptWarning`.
+    """
 
     strategy: str
     cycle: str
     mode: str
     trace: Trace
     kpis: Kpis
+    forward_settled: bool | None = None

@@ -14,10 +14,12 @@ iteration to 1e-10 in SoC. Energies are integrals of U I over each interval.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from blendopt.cycles import Cycle, get_cycle
-from blendopt.errors import BlendoptError
+from blendopt.errors import BlendoptError, BlendoptWarning
 from blendopt.params import SimulationParams
 from blendopt.physics import battery as bat
 from blendopt.physics import braking
@@ -322,8 +324,12 @@ def evaluate_motion(problem, strategy: Strategy, time_s, speed_mps, grade_rad, s
 # ---------------------------------------------------------------------------
 
 
-def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: SimulationParams, max_passes: int = 4):
-    """Integrate the point mass under a PI driver; returns (time, speed, reference speed, trace).
+FORWARD_PASSES = 64  # passes of the forward battery iteration before a run is reported as not settled
+
+
+def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: SimulationParams,
+                   max_passes: int | None = None):
+    """Integrate the point mass under a PI driver; returns (time, speed, reference speed, trace, settled).
 
     The driver commands a wheel force: feed-forward m a_ref plus a PI on the
     speed error (which has to make up the road load). Traction is limited by the
@@ -331,7 +337,13 @@ def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: Simulati
     SoC of the previous pass; braking by grip. A pass is evaluated like a
     backward run; passes repeat while the battery limit changes the speed trace,
     and the last evaluated trace is returned (``None`` when the last pass changed
-    the motion and still needs evaluating).
+    the motion and still needs evaluating). ``settled``: whether the passes ended
+    with the speed trace the battery limit of its own SoC trace gives (the
+    battery never limiting traction is settled after one); False when
+    ``max_passes`` (default :data:`FORWARD_PASSES`) ran out first: each pass is exact up to the first step whose
+    limit the previous pass' SoC got wrong, and a battery at its limit for long
+    (a nearly empty pack, a small one against a fast cycle) can need more passes
+    than that; the last pass then depends on where the iteration stopped.
     """
     model = strategy.model
     ref = cycle.resampled(settings.forward_step_s)
@@ -357,13 +369,16 @@ def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: Simulati
     batt_force = np.full(t.size, np.inf)  # battery-limited traction force per step (from the last pass)
     v_out = np.zeros(t.size)
     trace = None
-    for _ in range(max_passes):
+    settled = False
+    for _ in range(FORWARD_PASSES if max_passes is None else max_passes):
         v_prev = v_out.copy()
         loop(vref, aref, cos_g, sin_g, batt_force, lim_grid, float(grid[1] - grid[0]), pars, v_out)
         if trace is not None and np.max(np.abs(v_out - v_prev)) < 1e-9:
+            settled = True
             break  # the last pass did not move the car: its evaluation stands
         trace = None
         if problem.battery is None or pt is None:
+            settled = True
             break
         # battery-limited traction for the next pass, at this pass' SoC trace (with this strategy's regen)
         trace = evaluate_motion(problem, strategy, t, v_out, grade, settings, reference_speed_mps=vref)
@@ -374,9 +389,10 @@ def forward_motion(problem, strategy: Strategy, cycle: Cycle, settings: Simulati
         eta = np.where(pulling, trace.traction_n * vm / np.where(pulling, trace.motor_dc_power_w, 1.0), 0.9)
         new_bf = np.append(np.maximum(p_max, 0.0) * np.clip(eta, 0.5, 1.0) / vm, np.inf)
         if not np.any(new_bf < np.interp(v_out, grid, lim_grid)) and np.all(np.isinf(batt_force)):
+            settled = True
             break  # the battery never limits traction: this pass and its evaluation stand
         batt_force = new_bf
-    return t, v_out.copy(), vref, trace
+    return t, v_out.copy(), vref, trace, settled
 
 
 # ---------------------------------------------------------------------------
@@ -425,11 +441,16 @@ def simulate(problem, strategy: str | Strategy, cycle: str | Cycle, mode: str = 
         return SimResult(strategy=strategy.name, cycle=cycle.name, mode=mode, trace=trace,
                          kpis=kpis(trace, cycle.name, sums[0] if sums else None))
     else:
-        t, v, vref, trace = forward_motion(problem, strategy, cycle, settings)
+        t, v, vref, trace, settled = forward_motion(problem, strategy, cycle, settings)
+        if not settled:
+            warnings.warn(f"simulate {strategy.name} on {cycle.name} (forward): the battery limit did not settle in "
+                          f"{FORWARD_PASSES} passes of the driver; the speed trace and its KPIs depend on where the "
+                          f"iteration stopped (SimResult.forward_settled is False)", BlendoptWarning, stacklevel=2)
         if trace is None:
             resampled = cycle.resampled(settings.forward_step_s)
             grade = resampled.grade()
             ay = resampled.lateral_accel_mps2
             trace = evaluate_motion(problem, strategy, t, v, grade, settings, reference_speed_mps=vref,
                                     lateral_mps2=ay if ay is not None and np.size(ay) == np.size(t) else None)
-    return SimResult(strategy=strategy.name, cycle=cycle.name, mode=mode, trace=trace, kpis=kpis(trace, cycle.name))
+    return SimResult(strategy=strategy.name, cycle=cycle.name, mode=mode, trace=trace, kpis=kpis(trace, cycle.name),
+                     forward_settled=settled)
