@@ -27,6 +27,14 @@ from blendopt.errors import ParameterError
 _PARAM = dict(frozen=True, slots=True, kw_only=True)
 
 
+def _read_only(x: np.ndarray) -> np.ndarray:
+    """A read-only copy of a parameter array (a parameter is never changed in place: the digest and the
+    simulator's caches rely on it; the caller's own array stays writable)."""
+    out = np.array(x, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
 # ---------------------------------------------------------------------------
 # Field metadata and validation
 # ---------------------------------------------------------------------------
@@ -379,13 +387,13 @@ class EfficiencyMap:
             axis = np.asarray(getattr(self, name), dtype=float)
             if axis.ndim != 1 or axis.size < 2 or not np.all(np.isfinite(axis)) or np.any(np.diff(axis) <= 0):
                 raise ParameterError(name, "a strictly increasing axis of at least 2 finite values", axis.size)
-            object.__setattr__(self, name, axis)
+            object.__setattr__(self, name, _read_only(axis))
         eta = np.asarray(self.eta, dtype=float)
         if eta.shape != (self.speed_rpm.size, self.torque_nm.size):
             raise ParameterError("eta", f"a {self.speed_rpm.size} x {self.torque_nm.size} speed x torque grid", eta.shape)
         if not np.all(np.isfinite(eta)) or not np.all((eta > 0) & (eta <= 1)):
             raise ParameterError("eta", "efficiencies 0 < eta <= 1 [-]", float(np.nanmin(eta)))
-        object.__setattr__(self, "eta", eta)
+        object.__setattr__(self, "eta", _read_only(eta))
         if self.beyond not in ("edge", "cap", "extend"):
             raise ParameterError("beyond", "'edge', 'cap' or 'extend'", self.beyond)
         if self.measured_torque_nm is None:
@@ -558,8 +566,8 @@ class OcvCurve:
             raise ParameterError("ocv", "SoC within 0..1", (float(soc[0]), float(soc[-1])))
         if np.any(ocv <= 0) or np.any(ocv > 10):
             raise ParameterError("ocv", "cell voltages in (0, 10] [V]", float(ocv.max()))
-        object.__setattr__(self, "soc", soc)
-        object.__setattr__(self, "ocv_v", ocv)
+        object.__setattr__(self, "soc", _read_only(soc))
+        object.__setattr__(self, "ocv_v", _read_only(ocv))
 
 
 @dataclass(**_PARAM)
@@ -834,37 +842,50 @@ class Problem:
     digest: str = field(init=False, default="")  # parameter_digest(self), set on construction
     warnings: tuple[str, ...] = ()
     lapsim: LapSimParams | None = None  # Formula Student (issue 12): [lapsim]
+    design_digest: str = field(init=False, default="")  # parameter_digest(self, DESIGN_SECTIONS)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "digest", parameter_digest(self))
+        object.__setattr__(self, "design_digest", parameter_digest(self, DESIGN_SECTIONS))
 
 
 # the fields of a Problem that are not parameters: they change no design, run or table
-_NOT_PARAMETERS = frozenset({"name", "description", "source_file", "cycles", "resolved", "digest", "warnings"})
+_NOT_PARAMETERS = frozenset({"name", "description", "source_file", "cycles", "resolved", "digest", "warnings",
+                             "design_digest"})
+# the sections an optimal table's design reads (blendopt.design): its identity, which the table cache and the
+# check of a given table use (a table stands for another start SoC, driver or strategy parameter)
+DESIGN_SECTIONS = ("environment", "vehicle", "brakes", "regulation", "powertrain", "battery", "design")
+_LABELS = frozenset({"name", "note", "distribution_note"})  # fields that only label (a motor's name, a file's)
 
 
-def parameter_digest(problem: Problem) -> str:
-    """SHA-256 (hex) of a problem's parameters.
+def parameter_digest(problem: Problem, sections: tuple[str, ...] | None = None) -> str:
+    """SHA-256 (hex) of a problem's parameters (``digest``), or of the ``sections`` named (``design_digest``).
 
     Every field of every parameter dataclass the problem holds (vehicle, brakes, regulation, strategies,
     powertrain with its motors' maps, battery with its OCV table, simulation, design, lap simulation):
-    numbers exactly (floats by their bits), arrays by dtype, shape and bytes, nested classes by name and
-    field. Not its name, description, file, cycle list, resolved keys or warnings, which change no design
-    and no run: two problems with the same parameters share a digest, and any changed number gives
-    another one (a sweep's variants built with ``dataclasses.replace`` each get their own).
+    numbers by value (an int as the float it equals, floats by their bits), arrays by dtype, shape and
+    bytes, nested classes by name and field. Not what only labels (the problem's name, description, file,
+    cycle list, resolved keys and warnings; a motor's name, a data file's note): two problems with the same
+    numbers share a digest, and any changed number gives another one (a sweep's variants built with
+    ``dataclasses.replace`` each get their own). Parameters are not changed in place (their arrays are
+    read-only): a changed problem is a new one.
 
     Parameters
     ----------
     problem : Problem
         The problem [-].
+    sections : tuple of str, optional
+        Fields of the problem to hash (default: every parameter field).
 
     Returns
     -------
     str
         64 hexadecimal digits.
     """
-    h = hashlib.sha256(b"blendopt.problem.v1;")
-    _feed(h, {f.name: getattr(problem, f.name) for f in fields(problem) if f.name not in _NOT_PARAMETERS})
+    if sections is None:
+        sections = tuple(f.name for f in fields(problem) if f.name not in _NOT_PARAMETERS)
+    h = hashlib.sha256(b"blendopt.parameters.v1;")
+    _feed(h, {name: getattr(problem, name) for name in sections})
     return h.hexdigest()
 
 
@@ -874,10 +895,8 @@ def _feed(h, x) -> None:
         h.update(b"none;")
     elif isinstance(x, (bool, np.bool_)):
         h.update(b"bool:%d;" % bool(x))
-    elif isinstance(x, (int, np.integer)):
-        h.update(b"int:%d;" % int(x))
-    elif isinstance(x, (float, np.floating)):
-        h.update(f"float:{float(x).hex()};".encode())
+    elif isinstance(x, (int, float, np.integer, np.floating)):
+        h.update(f"real:{float(x).hex()};".encode())  # (0 and 0.0 are the same parameter)
     elif isinstance(x, str):
         h.update(b"str:%d:" % len(x) + x.encode() + b";")
     elif isinstance(x, np.ndarray):
@@ -898,8 +917,9 @@ def _feed(h, x) -> None:
     elif is_dataclass(x) and not isinstance(x, type):
         h.update(f"{type(x).__module__}.{type(x).__qualname__}{{".encode())
         for f in fields(x):
-            h.update(f.name.encode() + b"=")
-            _feed(h, getattr(x, f.name))
+            if f.name not in _LABELS:
+                h.update(f.name.encode() + b"=")
+                _feed(h, getattr(x, f.name))
         h.update(b"}")
     elif hasattr(x, "__dict__") and not callable(x):  # a plain attribute object (types.SimpleNamespace)
         h.update(f"{type(x).__module__}.{type(x).__qualname__}".encode())

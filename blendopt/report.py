@@ -209,11 +209,14 @@ def format_cycle_stats(problem, stats: dict, model) -> str:
 def simulation_document(problem, mode: str, results) -> dict:
     """The JSON of ``blendopt simulate``: one shape whatever the number of cycles.
 
-    ``{"blendopt_version", "problem", "mode", "cycles": [{"cycle", "strategies": {NAME: KPIs}}]}``
+    ``{"blendopt_version", "problem", "mode", "cycles": [{"cycle", "strategies": {NAME: KPIs}}]}``; in forward
+    mode each strategy's KPIs also hold ``forward_settled`` (:class:`~blendopt.sim.results.SimResult`).
     """
     cycles: dict[str, dict] = {}
     for r in results:
-        cycles.setdefault(r.cycle, {})[r.strategy] = r.kpis.as_dict()
+        doc = cycles.setdefault(r.cycle, {})[r.strategy] = r.kpis.as_dict()
+        if r.forward_settled is not None:
+            doc["forward_settled"] = r.forward_settled
     docs = []
     for c, strategies in cycles.items():
         for k in strategies.values():

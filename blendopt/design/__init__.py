@@ -5,8 +5,11 @@ brake forces (numpy, from :mod:`blendopt.physics`); ``certify`` computes an
 upper bound on the power the battery can store at a point, independently of
 the NLP; ``fast`` is the closed-form path where the problem's structure is
 proved at run time; ``nlp`` the CasADi/IPOPT problem built once with
-parameters; ``grid`` builds the certified :class:`~blendopt.lut.LookupTable`;
-``check`` is the independent checker of a table between its cells; ``cache``
-designs on the fly and caches tables by problem digest; ``bound`` is the
-cycle-level convex bound (cvxpy + Clarabel).
+parameters; ``grid`` builds the certified :class:`~blendopt.lut.LookupTable`,
+with the margins and the back-off of ``backoff``; ``check`` is the independent
+checker of a table between its cells; ``cache`` designs on the fly and caches
+tables by the problem's design digest; ``bound`` is the cycle-level convex
+bound (cvxpy + Clarabel), built on ``demand`` (the cycle's demand and the axle
+force rules per step) and ``envelopes`` (stored-power and charge envelopes,
+the SoC corridor).
 """

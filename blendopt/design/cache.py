@@ -1,10 +1,10 @@
-"""Tables designed on the fly, cached by the problem's digest.
+"""Tables designed on the fly, cached by the problem's design digest.
 
 The cache folder is ``$BLENDOPT_CACHE`` when set, else
 ``$XDG_CACHE_HOME/blendopt`` (``~/.cache/blendopt`` without it). A table's
-file name holds the problem's digest, the architecture, the table kind and the
-blendopt version, so a changed parameter, a new version or another
-architecture designs a new table; a cached file that cannot be read is
+file name holds the problem's design digest (``Problem.design_digest``: the sections a design reads), the
+architecture, the table kind and the blendopt version, so a changed parameter of the design, a new version
+or another architecture designs a new table (another start SoC or strategy parameter does not); a cached file that cannot be read is
 designed again (and replaced atomically).
 
 :func:`provider` is the ``blendopt.table_providers`` entry point the
@@ -37,8 +37,8 @@ DESIGN_REVISION = 10  # bump when the designer's output changes for the same pro
 
 
 def cache_key(problem, architecture: str, kind: str = "grid") -> str:
-    """File stem of a cached table: digest of (problem digest, architecture, kind, version, design revision)."""
-    key = f"{problem.digest}|{architecture}|{kind}|{__version__}|{DESIGN_REVISION}"
+    """File stem of a cached table: digest of (design digest, architecture, kind, version, design revision)."""
+    key = f"{problem.design_digest}|{architecture}|{kind}|{__version__}|{DESIGN_REVISION}"
     h = hashlib.sha256(key.encode()).hexdigest()[:24]
     return f"{problem.name}-{architecture}-{kind}-{h}"
 
@@ -61,7 +61,7 @@ def cached_table(problem, architecture: str, kind: str = "grid", progress=None) 
     if path.is_file():
         try:
             table = LookupTable.from_json(path)
-            if table.meta.get("problem_digest") == problem.digest:
+            if table.meta.get("design_digest") == problem.design_digest:
                 return table
         except BlendoptError:
             pass  # unreadable cache entry: design again

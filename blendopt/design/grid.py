@@ -271,6 +271,7 @@ def table_from_solutions(problem, spec: DesignSpec, axes, sol: PointSolutions, e
     meta = {
         "problem": problem.name,
         "problem_digest": problem.digest,
+        "design_digest": problem.design_digest,
         "parameters": problem.resolved,
         "architecture": spec.architecture,
         "kind": spec.kind,

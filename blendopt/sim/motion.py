@@ -204,14 +204,13 @@ class _Motion:
 
 
 def _points_shaped(x, shape) -> np.ndarray:
-    """``x`` as a contiguous float array of the braking points' ``shape`` (broadcast only when it is not), never
-    the caller's own array (the motion makes it read-only)."""
-    given = x
+    """``x`` as a contiguous float array of the braking points' ``shape`` (broadcast only when it is not), in
+    memory of its own: never the caller's array, nor a view of it (the motion keeps it read-only, and a model
+    refilling one buffer for every call must not change what it gave for an earlier one)."""
     x = np.asarray(x, dtype=float)
     if x.shape != shape:
         x = np.broadcast_to(x, shape)
-    x = np.ascontiguousarray(x)
-    return x.view() if x is given else x
+    return np.array(x, dtype=float, order="C")  # (a copy: a microsecond)
 
 
 _MOTIONS: dict = {}

@@ -443,9 +443,10 @@ def simulate(problem, strategy: str | Strategy, cycle: str | Cycle, mode: str = 
     else:
         t, v, vref, trace, settled = forward_motion(problem, strategy, cycle, settings)
         if not settled:
-            warnings.warn(f"simulate {strategy.name} on {cycle.name} (forward): the battery limit did not settle in "
-                          f"{FORWARD_PASSES} passes of the driver; the speed trace and its KPIs depend on where the "
-                          f"iteration stopped (SimResult.forward_settled is False)", BlendoptWarning, stacklevel=2)
+            warnings.warn(f"simulate {problem.name} {strategy.name} on {cycle.name} (forward, start SoC "
+                          f"{settings.initial_soc:g}): the battery limit did not settle in {FORWARD_PASSES} passes of "
+                          f"the driver; the speed trace and its KPIs depend on where the iteration stopped "
+                          f"(SimResult.forward_settled is False)", BlendoptWarning, stacklevel=2)
         if trace is None:
             resampled = cycle.resampled(settings.forward_step_s)
             grade = resampled.grade()

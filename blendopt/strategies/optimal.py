@@ -61,15 +61,19 @@ def table_for(problem, architecture: str, table: LookupTable | None = None, kind
 
 
 def check_table(problem, architecture: str, table: LookupTable) -> LookupTable:
-    """Reject a table designed for another problem or architecture (one-line error)."""
+    """Reject a table designed for another problem or architecture (one-line error): its ``design_digest`` (the
+    sections a design reads, :data:`blendopt.params.DESIGN_SECTIONS`) must be the problem's; a table without
+    one (a hand-made or older file) is held to its ``problem_digest``."""
     meta = table.meta
     if meta.get("architecture") != architecture:
         raise BlendoptError(f"lookup table: designed for architecture {meta.get('architecture')!r}, "
                             f"expected {architecture!r} (optimal_{architecture})")
-    if meta.get("problem_digest") and meta.get("problem_digest") != problem.digest:
+    mine, designed = ("design_digest", problem.design_digest) if "design_digest" in meta else ("problem_digest",
+                                                                                                problem.digest)
+    if meta.get(mine) and meta.get(mine) != designed:
         raise BlendoptError(f"lookup table: designed for problem {meta.get('problem')!r} with other parameters "
-                            f"(digest {str(meta.get('problem_digest'))[:12]}), not {problem.name!r} "
-                            f"({problem.digest[:12]}); design it again with blendopt design")
+                            f"(digest {str(meta.get(mine))[:12]}), not {problem.name!r} "
+                            f"({designed[:12]}); design it again with blendopt design")
     names = table.axis_names
     if names[:3] != ("decel_g", "speed_kmh", "soc") or names[3:] not in ((), ("mu",)):
         raise BlendoptError(f"lookup table: expected axes decel_g, speed_kmh, soc[, mu], got {', '.join(names)}")

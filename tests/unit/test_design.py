@@ -387,7 +387,12 @@ def test_table_on_the_fly_is_cached_by_problem_digest(tmp_path, monkeypatch):
         make_strategy("optimal_series", variant, table=t1)
     t3 = cached_table(variant, "series")
     assert len(list((tmp_path / "cache").glob("*.json"))) == 2
-    assert t3.meta["problem_digest"] == variant.digest != t1.meta["problem_digest"]
+    assert t3.meta["design_digest"] == variant.design_digest != t1.meta["design_digest"]
+    # another start SoC changes no design: the same table, from the cache, and a given one is accepted
+    soc = dataclasses.replace(pb, simulation=dataclasses.replace(pb.simulation, initial_soc=0.5))
+    assert cached_table(soc, "series").digest() == t1.digest()
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 2
+    make_strategy("optimal_series", soc, table=t1)
 
 
 def test_cli_design_writes_json_and_csv_and_simulate_reads_it(tmp_path, capsys, monkeypatch):

@@ -303,21 +303,27 @@ def test_a_capacity_model_giving_scalars_runs_as_in_numpy(urban, monkeypatch):
         _same_traces(fast.trace, ref.trace, name)
 
 
-def test_a_capacity_models_own_arrays_stay_writable(urban):
-    """The motion keeps a capacity's arrays read-only (strategies share them); a capacity model handing out
-    arrays it holds (of the points' shape already) must get them back as it gave them, writable, and its
-    regen must follow them (a flat 2 kN front capacity)."""
+def test_a_capacity_models_own_arrays_stay_writable_and_are_not_shared(urban):
+    """The motion keeps a capacity's arrays read-only (strategies share them). A capacity model handing out
+    arrays it holds (of the points' shape already) must get them back writable, and what it gave for one
+    call must stand when it refills the same buffer for the next: a front capacity of 300 N below SoC 0.6 and
+    600 N above, one buffer for both; runs from SoC 0.5, 0.7, 0.5 must peak at 300, 600, 300 N."""
     held = {}
 
     def stored(speed_mps, soc):
         if "front" not in held or held["front"].shape != np.shape(speed_mps):
-            held["front"] = np.full(np.shape(speed_mps), 2000.0)
+            held["front"] = np.empty(np.shape(speed_mps))
             held["rear"] = np.zeros(np.shape(speed_mps))
+        held["front"][:] = np.where(np.asarray(soc) < 0.6, 300.0, 600.0)
         return held["front"], held["rear"]
 
     strategy = make_strategy("series_ideal", urban)
     strategy.capacity = stored
-    result = simulate(urban, strategy, get_cycle("nedc"))
-    assert held["front"].flags.writeable and held["rear"].flags.writeable
-    held["front"][:] = 2000.0  # (raises if the motion had made it read-only)
-    assert 500.0 < result.trace.regen_front_n.max() <= 2000.0 + 1e-9 and not result.trace.regen_rear_n.any()
+    peaks = []
+    for soc0 in (0.5, 0.7, 0.5):
+        settings = dataclasses.replace(urban.simulation, initial_soc=soc0)
+        result = simulate(urban, strategy, get_cycle("nedc"), settings=settings)
+        assert held["front"].flags.writeable and held["rear"].flags.writeable
+        assert not result.trace.regen_rear_n.any()
+        peaks.append(float(result.trace.regen_front_n.max()))
+    assert peaks == pytest.approx([300.0, 600.0, 300.0], abs=1e-9)

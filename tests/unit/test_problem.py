@@ -58,3 +58,18 @@ def test_the_digest_follows_the_parameters_not_the_file():
     assert dataclasses.replace(p, battery=None).digest != p.digest
     with pytest.raises(ValueError, match="digest"):
         dataclasses.replace(p, digest="0" * 64)  # computed, never given
+    # a number by its value (0 as 0.0), not what only labels (a motor's name, a data file's note)
+    aux0 = dataclasses.replace(p, simulation=dataclasses.replace(p.simulation, auxiliary_power_w=0))
+    assert p.simulation.auxiliary_power_w == 0.0 and aux0.digest == p.digest
+    labelled = dataclasses.replace(motor, name="other", efficiency=dataclasses.replace(motor.efficiency, note="x.csv"))
+    unit = dataclasses.replace(p.powertrain.units[0], motor=labelled)
+    assert dataclasses.replace(p, powertrain=dataclasses.replace(p.powertrain, units=(unit,))).digest == p.digest
+    # the design digest: what a table's design reads (not the start SoC, the driver or a heuristic's parameter)
+    soc = dataclasses.replace(p, simulation=dataclasses.replace(p.simulation, initial_soc=0.5))
+    assert soc.digest != p.digest and soc.design_digest == p.design_digest
+    assert dataclasses.replace(p, strategies={**p.strategies, "parallel": parallel}).design_digest == p.design_digest
+    assert radius.design_digest != p.design_digest
+    # parameters are not changed in place: the data arrays are read-only (copies: the caller's stay writable)
+    with pytest.raises(ValueError, match="read-only"):
+        motor.efficiency.eta[0, 0] = 0.5
+    assert eta.flags.writeable and not emap.eta.flags.writeable

@@ -146,5 +146,11 @@ def test_an_unsettled_forward_run_says_so(urban, monkeypatch, capsys, tmp_path):
                         'road_grip = 1.0\nauxiliary_power_w = 0.0\nforward_step_s = 0.1\ndriver_kp_per_s = 2.0\n'
                         'driver_ki_per_s2 = 0.5\n')
     assert main(["simulate", str(low_file), "--cycle", "nedc", "--strategy", "series_max_regen", "--mode", "forward"]) == 0
-    err = capsys.readouterr().err
-    assert "blendopt: warning: simulate series_max_regen on nedc (forward): the battery limit did not settle" in err
+    captured = capsys.readouterr()
+    err = captured.err
+    assert "blendopt: warning: simulate low series_max_regen on nedc (forward, start SoC 0.205): the battery limit " \
+           "did not settle in 2 passes" in err
+    assert main(["simulate", str(low_file), "--cycle", "nedc", "--strategy", "series_max_regen", "--mode", "forward",
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["cycles"][0]["strategies"]["series_max_regen"]["forward_settled"] is False
