@@ -212,7 +212,8 @@ class SimResult:
 
     ``forward_settled`` (forward mode only, None in backward mode): whether the driver's battery limit
     settled (:func:`blendopt.sim.simulate.forward_motion`); a run where it did not also gives a
-    :class:`~blendopt.errors.BlendoptWarning`.
+    :class:`~blendopt.errors.BlendoptWarning` (Python shows the same warning text once per call site: the
+    flag is the signal to rely on in a loop).
     """
 
     strategy: str

@@ -367,7 +367,7 @@ def test_optimal_strategies_are_registered_and_need_a_table_of_their_architectur
         make_strategy("optimal_parallel", pb, table=table)
 
 
-def test_table_on_the_fly_is_cached_by_problem_digest(tmp_path, monkeypatch):
+def test_table_on_the_fly_is_cached_by_design_digest(tmp_path, monkeypatch):
     from blendopt.design.cache import cache_dir, cached_table
     from blendopt.errors import BlendoptError
     from blendopt.strategies import make_strategy
