@@ -35,6 +35,12 @@ def _read_only(x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _set_read_only_state(obj, state) -> None:
+    """A parameter dataclass' pickled state restored with its arrays read-only (see :func:`_read_only`)."""
+    for f, value in zip(fields(obj), state, strict=True):
+        object.__setattr__(obj, f.name, _read_only(value) if isinstance(value, np.ndarray) else value)
+
+
 # ---------------------------------------------------------------------------
 # Field metadata and validation
 # ---------------------------------------------------------------------------
@@ -399,6 +405,10 @@ class EfficiencyMap:
         if self.measured_torque_nm is None:
             object.__setattr__(self, "measured_torque_nm", (float(self.torque_nm[0]), float(self.torque_nm[-1])))
 
+    def __setstate__(self, state) -> None:
+        # unpickled arrays come back writable: read-only copies again (the dataclass' getstate order)
+        _set_read_only_state(self, state)
+
     def extended(self, torque_min_nm: float, fit_points: int = 5, eta_floor: float = 0.3) -> EfficiencyMap:
         """The map extended in regeneration down to ``torque_min_nm`` [N m] by a loss model fitted at its edge.
 
@@ -568,6 +578,10 @@ class OcvCurve:
             raise ParameterError("ocv", "cell voltages in (0, 10] [V]", float(ocv.max()))
         object.__setattr__(self, "soc", _read_only(soc))
         object.__setattr__(self, "ocv_v", _read_only(ocv))
+
+    def __setstate__(self, state) -> None:
+        # unpickled arrays come back writable: read-only copies again (the dataclass' getstate order)
+        _set_read_only_state(self, state)
 
 
 @dataclass(**_PARAM)
@@ -820,9 +834,11 @@ class Problem:
     Built by :func:`blendopt.problem.load_problem`; ``resolved`` maps every file
     key to the value used and its unit (``blendopt problem show``: as the file
     gave them, also in a problem changed afterwards with ``dataclasses.replace``),
-    and ``digest`` is the SHA-256 of its parameters (:func:`parameter_digest`,
-    computed on construction, so a changed problem gets its own): the identity
-    designed tables are cached and checked by, and their provenance.
+    ``digest`` is the SHA-256 of its parameters (:func:`parameter_digest`,
+    computed on construction, so a changed problem gets its own: the provenance
+    tables and exports record) and ``design_digest`` the same over the sections a
+    table's design reads (:data:`DESIGN_SECTIONS`: what tables are cached and
+    checked by).
     """
 
     name: str

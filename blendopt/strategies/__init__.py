@@ -120,7 +120,7 @@ def make_strategy(name: str, problem, capacity: RegenCapacity | None = None, loa
         in both.
     table : LookupTable, optional
         The designed table of ``optimal_series`` / ``optimal_parallel``
-        (without it, one is designed on the fly and cached by problem digest,
+        (without it, one is designed on the fly and cached by the problem's design digest,
         :func:`blendopt.strategies.optimal.table_for`).
 
     Returns

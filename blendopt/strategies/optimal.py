@@ -21,8 +21,8 @@ The stability rule the simulator counts follows the table's design
 
 Tables come from :func:`table_for`: a given one, or, through the
 ``blendopt.table_providers`` entry point, one designed on the fly and cached
-by problem digest (:mod:`blendopt.design.cache`; this module never imports
-the designer).
+by the problem's design digest (:mod:`blendopt.design.cache`; this module never
+imports the designer).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ def table_for(problem, architecture: str, table: LookupTable | None = None, kind
 
     The provider (entry point group ``blendopt.table_providers``, name
     ``default``) designs the problem's table on the fly and caches it by the
-    problem's digest.
+    problem's design digest (``Problem.design_digest``).
     """
     if table is not None:
         check_table(problem, architecture, table)
@@ -62,18 +62,22 @@ def table_for(problem, architecture: str, table: LookupTable | None = None, kind
 
 def check_table(problem, architecture: str, table: LookupTable) -> LookupTable:
     """Reject a table designed for another problem or architecture (one-line error): its ``design_digest`` (the
-    sections a design reads, :data:`blendopt.params.DESIGN_SECTIONS`) must be the problem's; a table without
-    one (a hand-made or older file) is held to its ``problem_digest``."""
+    sections a design reads, :data:`blendopt.params.DESIGN_SECTIONS`) must be the problem's. A table without
+    one but with a ``problem_digest`` (hand-made, or designed by a blendopt before design digests, whose
+    digests are computed differently) must match the problem's digest; a table with neither is taken as it is."""
     meta = table.meta
     if meta.get("architecture") != architecture:
         raise BlendoptError(f"lookup table: designed for architecture {meta.get('architecture')!r}, "
                             f"expected {architecture!r} (optimal_{architecture})")
-    mine, designed = ("design_digest", problem.design_digest) if "design_digest" in meta else ("problem_digest",
-                                                                                                problem.digest)
-    if meta.get(mine) and meta.get(mine) != designed:
-        raise BlendoptError(f"lookup table: designed for problem {meta.get('problem')!r} with other parameters "
-                            f"(digest {str(meta.get(mine))[:12]}), not {problem.name!r} "
-                            f"({designed[:12]}); design it again with blendopt design")
+    if meta.get("design_digest"):
+        if meta["design_digest"] != problem.design_digest:
+            raise BlendoptError(f"lookup table: designed for problem {meta.get('problem')!r} with other parameters "
+                                f"(design digest {str(meta['design_digest'])[:12]}), not {problem.name!r} "
+                                f"({problem.design_digest[:12]}); design it again with blendopt design")
+    elif meta.get("problem_digest") and meta["problem_digest"] != problem.digest:
+        raise BlendoptError(f"lookup table: made without a design digest (by hand, or by a blendopt before 0.2's "
+                            f"digests) for problem {meta.get('problem')!r} (digest {str(meta['problem_digest'])[:12]}), "
+                            f"not {problem.name!r} ({problem.digest[:12]}); design it again with blendopt design")
     names = table.axis_names
     if names[:3] != ("decel_g", "speed_kmh", "soc") or names[3:] not in ((), ("mu",)):
         raise BlendoptError(f"lookup table: expected axes decel_g, speed_kmh, soc[, mu], got {', '.join(names)}")

@@ -73,3 +73,9 @@ def test_the_digest_follows_the_parameters_not_the_file():
     with pytest.raises(ValueError, match="read-only"):
         motor.efficiency.eta[0, 0] = 0.5
     assert eta.flags.writeable and not emap.eta.flags.writeable
+    import pickle  # (a sweep's workers get problems pickled: still the same digests, still read-only)
+
+    back = pickle.loads(pickle.dumps(p))
+    assert (back.digest, back.design_digest) == (p.digest, p.design_digest)
+    assert not back.powertrain.units[0].motor.efficiency.eta.flags.writeable
+    assert not back.battery.ocv.ocv_v.flags.writeable
