@@ -159,7 +159,10 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
                    help=f"built-in cycle ({cycles}) or CSV path; repeat for several (default: the problem's cycles)")
     p.add_argument("--strategy", action="append", default=None,
                    help=f"strategy ({strategies}) or 'all' (default); repeat for several")
-    p.add_argument("--mode", choices=("backward", "forward"), default="backward")
+    p.add_argument("--mode", choices=("backward", "forward"), default="backward",
+                   help="backward: the car follows the cycle (default); forward: a PI driver, traction limited by the "
+                        "motors and the battery (a run whose battery limit does not settle is flagged: a warning, "
+                        "forward_settled in --json)")
     p.add_argument("--lut", metavar="FILE",
                    help="lookup table (lut.json from 'blendopt design') for optimal_series/optimal_parallel; "
                         "without it the table is designed on the fly and cached ($BLENDOPT_CACHE or ~/.cache/blendopt)")
