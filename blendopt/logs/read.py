@@ -20,7 +20,9 @@ line or time):
 4. **Segments.** A time step longer than ``max_gap_s``, a run of missing speed
    samples, or a speed jump no car makes (more than the mapping's ``splice_g``,
    default 1.5 g, between two samples: a splice of two recordings) ends a segment; segments shorter than 10 s are
-   dropped. Missing samples of other channels inside a segment are filled
+   dropped. A stretch longer than ``max_gap_s`` where speed and the other fast channels are straight lines
+   (a gap filled by interpolation, :func:`_interpolated_stretches`) is left out. Missing samples of other
+   channels inside a segment are filled
    linearly (held at the ends) when the run is at most ``max_gap_s`` long;
    longer runs split the segment too. All reported.
 5. **Raster.** Resampled to ``raster_s`` (or kept when the log's steps are
@@ -431,6 +433,13 @@ def read_log(path: str | Path, mapping: str | Path | LogMapping) -> Log:
         notes.append(f"speed jumps {v_raw[k - 1] * 3.6:.1f} -> {v_raw[k] * 3.6:.1f} km/h in {dt[k - 1]:g} s at "
                      f"{_where(lines, k, t)} (t = {t[k]:g} s; more than {mapping.splice_g:g} g: a splice of two recordings): split there")
     mask = v_fin.copy()
+    if lines is not None:  # on the log's own raster (a resampled log is straight between samples by construction)
+        for a, b in _interpolated_stretches(q_values, limit):
+            mask[a:b] = False
+            notes.append(f"{_where(lines, a, t)} to {_where(lines, b - 1, t)} (t = {t[a]:g} to {t[b - 1]:g} s, "
+                         f"{t[b - 1] - t[a]:g} s): speed ({v_raw[a] * 3.6:.1f} -> {v_raw[b - 1] * 3.6:.1f} km/h) and "
+                         f"every fast channel on one straight line within their resolution: samples interpolated "
+                         f"across a recording gap, not measured: left out, the log split there")
     for q, x in q_values.items():
         if q == "speed":
             continue
@@ -484,6 +493,45 @@ def read_log(path: str | Path, mapping: str | Path | LogMapping) -> Log:
     return Log(name=name, source=source, time_s=t, speed_mps=speed, grade_rad=grade, channels=channels,
                segments=tuple(segments), notes=tuple(notes), smoothing=tuple(smoothing), mapping=mapping.name,
                meta={"format": fmt, "step_s": step})
+
+
+FAST_QUANTITIES = ("speed", "motor_torque", "battery_current", "battery_voltage")
+
+
+def _interpolated_stretches(q_values: dict, limit: int) -> list[tuple[int, int]]:
+    """Sample ranges ``[a, b)`` a logger or publisher filled by linear interpolation across a gap in recording.
+
+    A measured signal at 10 Hz is never a straight line for long: sensor noise and the driver move speed, motor
+    torque and battery current off any line within a few samples. A stretch longer than ``limit`` samples (the
+    mapping's ``max_gap_s``) where speed *and* every other fast channel present (:data:`FAST_QUANTITIES`) lie on
+    one straight line each within their resolution (the second difference at most two quanta: what rounding an
+    exact line to the log's digits gives; the quantum is the channel's smallest non-zero step in the log), while
+    speed and at least one other fast channel change, is such a fill: no data, so it is left out of the replay
+    (both sides, measured and simulated). Standing still (speed constant) is never taken for one. The TU Munich
+    TripB02 holds one: 39.3-199.1 s, speed 5.2 -> 35.2 km/h, motor torque 22 -> 153 N m and heating power 7.7 ->
+    39.8 kW, all on straight lines.
+    """
+    fast = [q for q in FAST_QUANTITIES if q in q_values]
+    if len(fast) < 2 or q_values["speed"].size < limit + 3:
+        return []
+    straight = np.ones(q_values["speed"].size - 2, dtype=bool)
+    for q in fast:
+        x = q_values[q]
+        d1 = np.diff(x)
+        steps = np.abs(d1[np.isfinite(d1) & (d1 != 0)])
+        quantum = float(steps.min()) if steps.size else 0.0
+        with np.errstate(invalid="ignore"):
+            straight &= np.abs(np.diff(x, 2)) <= 2.0 * quantum * (1 + 1e-9)
+    out = []
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], straight.astype(np.int8), [0]))))
+    for i, j in zip(edges[::2], edges[1::2], strict=True):
+        a, b = int(i), int(j) + 2  # interior points i..j-1 straight: samples i..j+1 on the line
+        if b - a - 1 <= limit:
+            continue
+        moving = [q for q in fast if q_values[q][b - 1] != q_values[q][a]]
+        if "speed" in moving and len(moving) >= 2:
+            out.append((a, b))
+    return out
 
 
 def _segments(mask: np.ndarray, breaks: set, t: np.ndarray, step: float) -> list[tuple[int, int]]:

@@ -261,16 +261,23 @@ def _bound_section(res) -> list[str]:
                 if case == own:
                     text = f"**{text}**"
                     if gap < -5e-5:
-                        over.append((r.strategy, -gap, _bound_label(b)))
+                        over.append((r.strategy, -gap, _bound_label(b), r.kpis.violations))
                 cells.append(text)
             rows.append([r.strategy, f"{got:.4f}"] + cells)
         header = ["strategy", "stored [kWh]"] + [f"gap to {_bound_label(res.bounds[(c.name, case)])}"
                                                  for case in cases if (c.name, case) in res.bounds]
         lines += ["", markdown_table(header, rows), ""]
         if over:
-            lines += [f"- **{s} stores {e:.4f} kWh more than the bound of its rules ({label})**: the bound does not "
-                      "hold for it here; a bound must never be beaten by a strategy that keeps its rules."
-                      for s, e, label in over]
+            for s, e, label, v in over:
+                broken = v.grip + v.ece + v.stability
+                if broken:  # it stores more by breaking the rules the bound keeps: say so, not "the bound fails"
+                    lines.append(f"- {s} stores {e:.4f} kWh more than the bound of its rules ({label}) by breaking "
+                                 f"them: {broken:g} violation event{'' if broken == 1 else 's'} (grip {v.grip:g}, ECE R13H {v.ece:g}, "
+                                 f"stability {v.stability:g}); the bound holds for strategies that keep its rules.")
+                else:
+                    lines.append(f"- **{s} stores {e:.4f} kWh more than the bound of its rules ({label})** with no "
+                                 "violation counted: the bound does not hold for it here; a bound must never be "
+                                 "beaten by a strategy that keeps its rules.")
             lines.append("")
     if getattr(res, "rule_costs", None):  # issue 21: what each optional rule of [rules] costs
         from blendopt.design.rulecost import rule_cost_lines

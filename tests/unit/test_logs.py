@@ -67,8 +67,49 @@ def test_splice_in_the_published_trip_splits_it():
     """TripB02 jumps from 16.0 to 5.2 km/h in 0.1 s at line 395 (two recordings joined): two segments, the
     jump reported with its line (a reader that smooths across it invents a 3 g stop)."""
     log = read_log(B02, "bmw_i3")
-    assert log.segments == ((0, 393), (393, 1000))
+    assert log.segments[0] == (0, 393)
     assert any("16.0 -> 5.2 km/h" in n and "line 395" in n for n in log.notes)
+
+
+def test_a_gap_filled_by_interpolation_in_the_published_trip_is_left_out():
+    """After the splice, TripB02's samples from 39.3 s are straight lines in every channel (speed 5.2 -> 35.2
+    km/h, torque 22 -> 153 N m over 160 s in the whole file, rounded to the log's 2 decimals): a recording gap
+    the publisher filled by interpolation, not a drive. The excerpt ends inside it (99.9 s), so nothing after
+    the splice is left."""
+    log = read_log(B02, "bmw_i3")
+    assert log.segments == ((0, 393),)
+    assert any("t = 39.3 to 99.9 s" in n and "interpolated across a recording gap" in n for n in log.notes)
+
+
+def _ramp_log(tmp_path, noise_nm: float, v0_kmh: float, dv_kmh: float):
+    """60 s at 10 Hz: 20 s measured, 20 s of straight lines (speed v0 -> v0 + dv, torque 20 -> 120 N m,
+    current 10 -> 60 A), 20 s measured, rounded to 2 decimals; ``noise_nm`` on the torque of the middle part."""
+    rng = np.random.default_rng(1)
+    rows = []
+    for i in range(600):
+        t = i / 10
+        if 200 <= i < 400:
+            f = (i - 200) / 199
+            v, T, I = v0_kmh + dv_kmh * f, 20 + 100 * f + rng.normal(0, noise_nm), 10 + 50 * f
+        else:
+            base = v0_kmh if i < 200 else v0_kmh + dv_kmh
+            v, T, I = base + 0.5 * np.sin(i / 7) + rng.normal(0, 0.1), 40 + rng.normal(0, 5), 20 + rng.normal(0, 3)
+        rows.append(f"{t:.1f},{max(v, 0):.2f},{T:.2f},{I:.2f}")
+    p = _write(tmp_path, "t [s],v [km/h],T [Nm],I [A]\n" + "\n".join(rows) + "\n")
+    m = _write(tmp_path, '[log]\nname = "t"\n[channels]\ntime = "t"\nspeed = "v"\nmotor_torque = "T"\n'
+               'battery_current = "I"\n', "map.toml")
+    return read_log(p, m)
+
+
+def test_interpolated_stretch_found_and_a_measured_one_kept(tmp_path):
+    """Straight lines in speed, torque and current for 20 s are a fill: left out (the log split around them);
+    the same stretch with 1 N m of torque noise, or standing still, is measured data and kept."""
+    filled = _ramp_log(tmp_path, 0.0, 30.0, 20.0)
+    assert filled.segments == ((0, 200), (400, 600))
+    assert any("t = 20 to 39.9 s" in n for n in filled.notes)
+    assert _ramp_log(tmp_path, 1.0, 30.0, 20.0).segments == ((0, 600),)
+    still = _ramp_log(tmp_path, 0.0, 0.0, 0.0)
+    assert not any("interpolated across a recording gap" in n for n in still.notes)
 
 
 def _write(tmp_path, text: str, name: str = "log.csv") -> Path:
