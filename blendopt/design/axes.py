@@ -251,6 +251,38 @@ def design_axes(problem, spec) -> tuple[Axis, ...]:
 
 
 
+def switch_points(problem, brake_rate: bool = True) -> dict[str, list[float]]:
+    """Per axis name, the places where a rule or a limit switches (what :func:`design_axes` puts nodes on,
+    pairs included; the fade band's subdivisions and the listed nodes are not switches).
+
+    A table that loses one of these nodes interpolates across a jump or a kink of the optimum (the
+    compressor keeps them: :func:`blendopt.design.compress.switch_nodes`). ``brake_rate``: the table's
+    deceleration axis is the braking rate (issue 21: R13H's kinks and jump pairs); otherwise the flat-road
+    axis of older tables, with the stability range's lower end only.
+    """
+    if brake_rate:
+        kinks, jumps = decel_switches(problem, None)
+        decel = list(kinks) + [x for pair in jumps for x in pair]
+    else:
+        decel = list(problem.regulation.stability_decel_range_g[:1])
+    speed = []
+    if problem.powertrain is not None:
+        r = problem.powertrain.wheel_radius_m
+        for u in problem.powertrain.units:
+            m = u.motor
+            for rpm in (m.regen_cutoff_rpm, m.regen_fade_start_rpm, m.regen_base_speed_rpm):
+                speed.append(float(ptm.vehicle_speed_mps(u, rpm, r)) * KMH_PER_MPS)
+            v_max = float(ptm.vehicle_speed_mps(u, m.max_speed_rpm, r))
+            speed += [v_max * (1.0 - SPEED_LIMIT_GAP) * KMH_PER_MPS, v_max * KMH_PER_MPS]
+    soc = []
+    if problem.battery is not None:
+        b = problem.battery
+        soc = [b.regen_full_below_soc, b.regen_max_soc]
+        if problem.design is not None:
+            soc += soc_kinks(b, problem.design.soc[0], problem.design.soc[-1])
+    return {"decel_g": decel, "speed_kmh": speed, "soc": soc, "mu": [], "lateral_g": []}
+
+
 def grid_bound(problem, kind: str = "grid", lateral: bool = False) -> dict[str, tuple[str, int]]:
     """An upper bound on each axis' node count, computed from the ``[design]`` keys alone (nothing allocated).
 

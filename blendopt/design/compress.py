@@ -50,7 +50,7 @@ INPUT_FRAC_BITS = 16  # breakpoints on multiples of 2^-16 (Q16 integers; float32
 CHECK_TOL_N = 1.0  # the design's own threshold: no checker point over 1 N
 BLEND_STEP = 0.25  # a violating box's cells move this far towards the fallback per round
 MAX_ROUNDS = 12
-REGEN_ONLY = False
+ERROR_BASIS = "regen_power"  # what node selection measures: 'regen_power' [W] or 'forces' (every output [N])
 REFINE_ROUNDS = 4  # designs on refined axes where the checker finds a straight line across removed nodes
 REFINE_AXES = ("decel_g", "speed_kmh")  # the axes along which the rules bend (the ideal curve, aero)
 COMPRESS_SEED = 23
@@ -125,25 +125,19 @@ def _slab_error(data: np.ndarray, x: np.ndarray, p: int, q: int) -> float:
 
 
 def switch_nodes(problem, table: LookupTable) -> list[np.ndarray]:
-    """Per axis, the indices of the nodes the design added where a rule switches (kept always).
+    """Per axis, the indices of the nodes the design put where a rule switches (kept always).
 
-    The design puts on its axes, besides the ``[design]`` grid, the stability range's
-    lower end, each motor's regen cut-off, fade start and constant-power corner, and the
-    battery's regen taper ends (:func:`blendopt.design.grid.design_axes`); a straight line
-    across one of them would cut a corner of a rule. Found as the nodes within 1e-9 of those
-    points (the fade band's subdivisions are left to the selection).
+    The design puts on its axes, besides the ``[design]`` grid, R13H's kinks and jump pairs on the
+    braking-rate axis (the stability range's lower end only on an older flat-road axis), each motor's regen
+    cut-off, fade start, constant-power corner and speed-limit pair, and the battery's charge-limit kinks
+    (:func:`blendopt.design.axes.switch_points`); a straight line across one of them would cut a corner of a
+    rule, and dropping one node of a pair spreads a jump over a whole interval. Found as the nodes within
+    1e-9 of those points (the fade band's subdivisions are left to the selection).
     """
-    from blendopt.physics import powertrain as ptm
+    from blendopt.design.axes import switch_points
 
-    points = {"decel_g": list(problem.regulation.stability_decel_range_g[:1]), "speed_kmh": [], "soc": [], "mu": []}
-    if problem.powertrain is not None:
-        r = problem.powertrain.wheel_radius_m
-        for u in problem.powertrain.units:
-            m = u.motor
-            for rpm in (m.regen_cutoff_rpm, m.regen_fade_start_rpm, m.regen_base_speed_rpm):
-                points["speed_kmh"].append(float(ptm.vehicle_speed_mps(u, rpm, r)) * 3.6)
-    if problem.battery is not None:
-        points["soc"] += [problem.battery.regen_full_below_soc, problem.battery.regen_max_soc]
+    rate = (table.meta.get("design") or {}).get("decel_basis") == "brake_rate"
+    points = switch_points(problem, brake_rate=rate)
     out = []
     for a in table.axes:
         want = np.asarray(points.get(a.name, []), float)
@@ -152,23 +146,37 @@ def switch_nodes(problem, table: LookupTable) -> list[np.ndarray]:
     return out
 
 
-def select_nodes(table: LookupTable, fits, min_nodes: int = 2, keep=None) -> list[np.ndarray]:
+def select_nodes(table: LookupTable, fits, min_nodes: int = 2, keep=None, max_gap=None) -> list[np.ndarray]:
     """Indices of the nodes each axis keeps (see the module docstring, step 1).
 
     ``fits(sizes)`` says whether a grid of those sizes meets the budget; ``keep`` (one index
     array per axis) are nodes never removed (:func:`switch_nodes`). The error is measured on
     every output: the regen (what the battery receives) and the friction (whose split near
     grip follows the ideal curve, quadratic in the deceleration). Returns one sorted index array per axis;
-    raises when even ``min_nodes`` per axis (plus ``keep``) does not fit.
+    raises when even ``min_nodes`` per axis (plus ``keep``) does not fit. ``max_gap`` (per axis ``None`` or
+    ``(lo, hi, gap)``): no removal leaves two neighbours more than ``gap`` apart where their interval meets
+    [lo, hi] (:func:`ideal_split_max_gap_g`); those nodes count as kept in the least-size check.
     """
-    cols = [i for i, o in enumerate(table.outputs) if _is_regen(o.name)] if REGEN_ONLY else []
-    data = np.asarray(table.values, float)[..., cols or list(range(len(table.outputs)))]
+    if ERROR_BASIS == "regen_power" and "speed_kmh" in table.axis_names and any(_is_regen(o.name) for o in table.outputs):
+        # regen force x speed: the power a straight line gives away (what the battery misses); the friction's
+        # curvature is the rules' business (the spacing limit and the checker's put-back)
+        cols = [i for i, o in enumerate(table.outputs) if _is_regen(o.name)]
+        k = table.axis_names.index("speed_kmh")
+        shape = [1] * len(table.axes) + [1]
+        shape[k] = -1
+        data = np.asarray(table.values, float)[..., cols] * (table.axes[k].values / 3.6).reshape(shape)
+    else:
+        data = np.asarray(table.values, float)
     fixed = [set(int(i) for i in k) for k in (keep or [[] for _ in table.axes])]
     moved = [np.moveaxis(data, k, 0) for k in range(len(table.axes))]
     xs = [a.values for a in table.axes]
     kept = [list(range(a.values.size)) for a in table.axes]
     least = [min(a.values.size, max(min_nodes, len(f | {0, a.values.size - 1}))) for a, f in zip(table.axes, fixed,
                                                                                                strict=True)]
+    max_gap = list(max_gap) if max_gap is not None else [None] * len(table.axes)
+    for k, mg in enumerate(max_gap):  # the nodes a spacing limit needs at the least
+        if mg is not None:
+            least[k] = max(least[k], len(_spaced(xs[k], fixed[k] | {0, xs[k].size - 1}, *mg)))
     if not fits(least):
         raise BlendoptError(f"--max-bytes: even {' x '.join(map(str, least))} nodes (the axis ends, the rules' "
                             "switch points and the nodes the checker needed) do not fit; expected a larger budget "
@@ -184,7 +192,7 @@ def select_nodes(table: LookupTable, fits, min_nodes: int = 2, keep=None) -> lis
             refresh(k, pos)
     while not fits([len(n) for n in kept]):
         candidates = [(c, -len(kept[k]), k, j) for (k, j), c in cost.items()
-                      if len(kept[k]) > min_nodes and j not in fixed[k]]
+                      if len(kept[k]) > min_nodes and j not in fixed[k] and _gap_ok(xs[k], kept[k], j, max_gap[k])]
         if not candidates:  # pragma: no cover - fits(min_nodes) was checked above
             raise BlendoptError("--max-bytes: no node left to remove")
         _, _, k, j = min(candidates)
@@ -196,31 +204,62 @@ def select_nodes(table: LookupTable, fits, min_nodes: int = 2, keep=None) -> lis
     return [np.asarray(n) for n in kept]
 
 
+def _gap_ok(x, kept: list, j: int, mg) -> bool:
+    """Whether removing node ``j`` keeps its neighbours within the spacing limit ``mg`` = (lo, hi, gap)."""
+    if mg is None:
+        return True
+    lo, hi, gap = mg
+    pos = kept.index(j)
+    a, b = x[kept[pos - 1]], x[kept[pos + 1]]
+    return b - a <= gap or b <= lo or a >= hi
+
+
+def _spaced(x, fixed: set, lo: float, hi: float, gap: float) -> list[int]:
+    """Fewest nodes of ``x`` (sorted) including ``fixed`` with no gap over ``gap`` inside [lo, hi] (greedy)."""
+    out = sorted(fixed)
+    chosen = set(out)
+    i = 0
+    while i < x.size - 1:
+        nxt = min((f for f in chosen if f > i), default=x.size - 1)
+        if x[nxt] - x[i] <= gap or x[nxt] <= lo or x[i] >= hi:
+            i = nxt
+            continue
+        far = max((m for m in range(i + 1, nxt + 1) if x[m] - x[i] <= gap), default=i + 1)
+        chosen.add(far)
+        i = far
+    return sorted(chosen)
+
+
+def ideal_split_max_gap_g(problem, tol_n: float) -> float:
+    """Largest deceleration step [g] over which a straight line stays within ``tol_n`` of the ideal split.
+
+    The ideal front force on a flat road, F1 = m g z (l_r + h z) / L, is quadratic in z, F1'' = 2 m g h / L; a
+    straight line between nodes dz apart misses it by at most F1'' dz^2 / 8 = m g h dz^2 / (4 L). Where a cell's
+    neighbour is beyond grip the table holds the ideal split (the fallback), and a point just inside grip between
+    them has no margin for that miss: the checker finds it (front or rear grip by a few newtons on a 0.095 g
+    step of the urban car). So on [lowest grip, top of the axis] the deceleration nodes stay within
+    dz = sqrt(4 L tol / (m g h)) of each other (the design load state's, which the table and its checker use).
+    """
+    from blendopt.physics.vehicle import VehicleModel
+
+    model = VehicleModel.from_problem(problem)
+    return float(np.sqrt(4.0 * model.l_m * tol_n / (model.mass_kg * model.g * model.h_m)))
+
+
 # ---------------------------------------------------------------------------
 # 3-5. design on the new axes, store, certify
 # ---------------------------------------------------------------------------
 
 
 def _design_on(problem, architecture: str, kind: str, axes, check_points: int, progress=None):
-    """The design pipeline of :func:`blendopt.design.grid.design_table` on given axes (no smoothing)."""
-    from blendopt.design.backoff import (
-        back_off,
-        grip_edge_tightening,
-        merge_solutions,
-        tightening_meta,
-    )
-    from blendopt.design.grid import grid_points, solve_points, table_from_solutions
+    """:func:`blendopt.design.grid.design_table` on given axes (no smoothing): the same pipeline, margins,
+    edge bands and back-off as a full design, so a compressed table is designed, not interpolated."""
+    from blendopt.design.grid import design_table
     from blendopt.design.reduce import DesignSpec
 
     spec = DesignSpec.from_problem(problem, architecture, kind)
-    z, v, s, mu = grid_points(axes, spec)
-    sol0 = solve_points(problem, spec, z, v, s, mu, progress=progress)
-    pin, _ = grip_edge_tightening(problem, spec, axes)
-    idx = np.nonzero(sol0.feasible)[0]
-    sol = merge_solutions(sol0, idx, solve_points(problem, spec, z[idx], v[idx], s[idx], mu[idx], pin.take(idx),
-                                                  progress=progress), key="with_margins")
-    sol, tight, report = back_off(problem, spec, axes, sol, check_points, progress=progress, initial=pin)
-    table = table_from_solutions(problem, spec, axes, sol, {"backoff": report, "backoff_margins": tightening_meta(tight)})
+    table = design_table(problem, architecture, kind, check_points=check_points, progress=progress,
+                         smoothing_w_per_n2=0.0, axes=axes)
     return table, spec
 
 
@@ -375,9 +414,14 @@ def compress_table(problem, table: LookupTable, max_bytes: int, dtype: str = "fl
         return storage_bytes(sizes, len(source.outputs), dtype, fb, n_v, n_fb) <= max_bytes
 
     keep = switch_nodes(problem, source)
+    d = problem.design
+    mu_lo = float(min(d.mu)) if kind == "grid" else float(d.robust_min_mu)
+    # half the checker's tolerance: the straight line's miss of the ideal split where grip leaves no margin
+    spacing = [(mu_lo, float(source.axes[0].values[-1]), ideal_split_max_gap_g(problem, 0.5 * CHECK_TOL_N))] + \
+        [None] * (len(source.axes) - 1)
     refine = []
+    kept = select_nodes(source, fits, keep=keep, max_gap=spacing)
     for _ in range(REFINE_ROUNDS + 1):
-        kept = select_nodes(source, fits, keep=keep)
         axes = tuple(Axis(a.name, a.unit, snap(a.values[k]), a.safe) for a, k in zip(source.axes, kept, strict=True))
         designed, spec = _design_on(problem, architecture, kind, axes, check_points, progress)
         res = check_table(problem, designed, check_points, seed=COMPRESS_SEED)
@@ -389,7 +433,27 @@ def compress_table(problem, table: LookupTable, max_bytes: int, dtype: str = "fl
         added = _nodes_between(source, kept, _point_matrix(res, designed)[over])
         if not any(len(a) for a in added):
             break
-        keep = [np.union1d(k, a).astype(int) for k, a in zip(keep, added, strict=True)]
+        wider_kept = None
+        # the nodes the checker asks for on every axis, else on the deceleration axis alone (where the rules'
+        # edges and the ideal split's curvature are)
+        for ask in (added, [added[0]] + [np.zeros(0, int)] * (len(added) - 1)):
+            if not any(len(a) for a in ask):
+                continue
+            wider = [np.union1d(k, a).astype(int) for k, a in zip(keep, ask, strict=True)]
+            try:
+                trial = select_nodes(source, fits, keep=wider, max_gap=spacing)
+            except BlendoptError:
+                continue
+            if all(len(w) >= len(k) for w, k in zip(trial, kept, strict=True)):
+                wider_kept = trial
+                break
+        if wider_kept is None:
+            # the nodes the checker asks for do not fit the budget without taking nodes from another axis (which
+            # only moves the violations there): keep this design and let the back-off below move the violating
+            # boxes toward the fallback (energy given up, never a rule)
+            refine[-1]["nodes_not_added"] = "over the budget: the back-off takes the rest"
+            break
+        keep, kept = wider, wider_kept
     bound = designed.stored_power_w + designed.gap_w
     scales = offsets = None
     if dtype != "float32":

@@ -65,7 +65,7 @@ from blendopt.lut import LookupTable
 
 def design_table(problem, architecture: str, kind: str = "grid", *, solver: str = "auto", backoff: bool | None = None,
                  check_points: int | None = None, progress=None, smoothing_w_per_n2: float | None = None,
-                 **spec_overrides) -> LookupTable:
+                 axes: tuple | None = None, **spec_overrides) -> LookupTable:
     """Design, certify and check the optimal table of ``problem`` for an architecture.
 
     Parameters
@@ -87,6 +87,9 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
         Drivability smoothing weight [W/N^2] (series only; 0: none): the certified table's regen
         surfaces are smoothed afterwards by :func:`blendopt.design.smooth.smooth_table`. Default:
         ``[design] drivability_weight_w_per_n2`` for a series table, none for a parallel one.
+    axes : tuple of Axis, optional
+        The table's axes instead of :func:`design_axes`'s (the compressor's fewer nodes:
+        :func:`blendopt.design.compress.compress_table`); the same names and order.
     **spec_overrides
         Fields of :class:`~blendopt.design.reduce.DesignSpec` (``stability_margin``, ``series_fade_cap``...).
 
@@ -101,7 +104,10 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
     check_points = d.check_points if check_points is None else check_points
     if smoothing_w_per_n2 is None:
         smoothing_w_per_n2 = d.drivability_weight_w_per_n2 if architecture == "series" else 0.0
-    axes = design_axes(problem, spec)
+    if axes is None:
+        axes = design_axes(problem, spec)
+    elif [a.name for a in axes] != [a.name for a in design_axes(problem, spec)]:
+        raise ValueError(f"design_table: axes {[a.name for a in axes]} are not the design's")
     z, v, s, mu = grid_points(axes, spec)
     lat = grid_lateral_g(axes)
     pipeline = PointPipeline(problem, spec, solver, progress)  # one NLP for every batch below

@@ -151,3 +151,44 @@ def test_cli_compress_writes_the_table_and_reports(source, tmp_path, capsys):
     code = main(["compress", str(src), "--max-bytes", "65536", "--out", str(tmp_path / "e"), "--no-energy"])
     _, err = capsys.readouterr()
     assert code == 2 and err.count("\n") == 1 and "--problem" in err
+
+
+def test_ideal_split_spacing_is_the_straight_lines_miss():
+    """Closed form against the car's own axle loads: the ideal front force m g z Fz1(z)/(Fz1+Fz2) at rest is
+    quadratic in z, and a straight line between nodes ``ideal_split_max_gap_g(tol)`` apart misses it by tol at
+    the middle (a gap twice as wide misses by four times)."""
+    import blendopt
+    from blendopt.design.compress import ideal_split_max_gap_g
+    from blendopt.physics.vehicle import VehicleModel
+
+    problem = blendopt.load_problem("urban_fwd")
+    model = VehicleModel.from_problem(problem)
+
+    def front(z):
+        f1, f2 = model.axle_loads_n(np.asarray([z * model.g]), np.asarray([0.0]))
+        return float(model.mass_kg * model.g * z * f1[0] / (f1[0] + f2[0]))
+
+    for tol in (0.5, 2.0):
+        gap = ideal_split_max_gap_g(problem, tol)
+        for a in (0.3, 0.6):
+            miss = 0.5 * (front(a) + front(a + gap)) - front(a + gap / 2)
+            assert abs(miss) == pytest.approx(tol, rel=1e-6)
+            miss2 = 0.5 * (front(a) + front(a + 2 * gap)) - front(a + gap)
+            assert abs(miss2) == pytest.approx(4 * tol, rel=1e-6)
+
+
+def test_selection_keeps_the_spacing_limit():
+    """With a spacing limit on [lo, hi], no two kept neighbours whose interval meets it are farther apart than
+    the limit, however small the budget allows elsewhere; outside it the flat nodes go."""
+    x = np.linspace(0.0, 1.0, 41)
+    data = np.zeros((41, 3, 1))
+    table = LookupTable(axes=(Axis("decel_g", "g", x, "low"), Axis("speed_kmh", "km/h", np.array([0.0, 50.0, 100.0]),
+                                                                    "low")),
+                        outputs=(Output("regen_front_n", "N"),), values=data, fallback=data,
+                        feasible=np.ones((41, 3), bool), status=np.full((41, 3), "ok", object),
+                        gap_w=np.zeros((41, 3)), stored_power_w=np.zeros((41, 3)), meta={})
+    kept = select_nodes(table, lambda sizes: sizes[0] * sizes[1] <= 40, max_gap=[(0.5, 1.0, 0.1), None])
+    z = x[kept[0]]
+    inside = [(a, b) for a, b in zip(z[:-1], z[1:], strict=True) if b > 0.5]
+    assert inside and all(b - a <= 0.1 + 1e-12 for a, b in inside)
+    assert z[0] == 0.0 and z[-1] == 1.0 and not any(0.0 < v < 0.45 for v in z)
