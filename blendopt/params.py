@@ -983,6 +983,9 @@ class DesignParams:
     the robust table (no grip axis) is valid for. ``drivability_weight_w_per_n2``
     > 0 smooths the series tables' regen surfaces after certification
     (:func:`blendopt.design.smooth.smooth_table`; parallel tables are not smoothed).
+    ``blending_jerk_mps3`` limits the series tables' friction steps to what the
+    brakes' pressure build-up follows at that pedal jerk
+    (:func:`blendopt.design.blending.rate_limit_table`, issue 25).
     """
 
     decel_step_g: float = quantity("g", 0.0, 0.5, lo_open=True, doc="deceleration axis step")
@@ -1004,6 +1007,10 @@ class DesignParams:
     drivability_weight_w_per_n2: float = quantity(
         "W/N^2", 0.0, 1e6, default=0.0,
         doc="drivability smoothing: weight of the squared regen steps between neighbouring cells (series tables)")
+    blending_jerk_mps3: float | None = quantity(
+        "m/s^3", 0.0, 1000.0, lo_open=True, default=None,
+        doc="blending-rate limit: the pedal jerk series tables are designed for, so that the friction brakes "
+            "can build up every step between cells ([actuators] pressure rates; None: no limit)")
 
     def __post_init__(self) -> None:
         _validate_quantities(self)
@@ -1218,6 +1225,11 @@ _LABELS = frozenset({"name", "note", "distribution_note"})  # fields that only l
 _OPTIONAL_SECTIONS = frozenset({"actuators"})
 
 
+# Optional fields added to a parameter class after the digest's v1, left out of it while unset (None): a problem
+# that does not use them keeps its digest, its cached tables and its committed results.
+_ADDED_OPTIONAL = {"DesignParams": ("blending_jerk_mps3",)}
+
+
 def parameter_digest(problem: Problem, sections: tuple[str, ...] | None = None) -> str:
     """SHA-256 (hex) of a problem's parameters (``digest``), or of the ``sections`` named (``design_digest``).
 
@@ -1278,6 +1290,8 @@ def _feed(h, x) -> None:
     elif is_dataclass(x) and not isinstance(x, type):
         h.update(f"{type(x).__module__}.{type(x).__qualname__}{{".encode())
         for f in fields(x):
+            if f.name in _ADDED_OPTIONAL.get(type(x).__name__, ()) and getattr(x, f.name) is None:
+                continue  # an optional field added after v1, unset: the problem's digest stays what it was
             if f.name not in _LABELS:
                 h.update(f.name.encode() + b"=")
                 _feed(h, getattr(x, f.name))

@@ -133,7 +133,8 @@ KEYS: dict[type, tuple[Key, ...]] = {
                      _k("regen_torque_rise_time_s"), _k("driver_reaction_time_s"),
                      _k("driver_compensation_rate_g_per_s"), _k("fault_detection_s")),
     DesignParams: (_k("decel_step_g"), _k("decel_max_g"), _k("robust_min_mu"), _k("fade_cap_n"), _k("gap_tol_w"),
-                   _k("gap_tol_rel"), _k("check_points"), _k("drivability_weight_w_per_n2")),
+                   _k("gap_tol_rel"), _k("check_points"), _k("drivability_weight_w_per_n2"),
+                   _k("blending_jerk_mps3")),
 }
 
 

@@ -259,7 +259,7 @@ def _design_on(problem, architecture: str, kind: str, axes, check_points: int, p
 
     spec = DesignSpec.from_problem(problem, architecture, kind)
     table = design_table(problem, architecture, kind, check_points=check_points, progress=progress,
-                         smoothing_w_per_n2=0.0, axes=axes)
+                         smoothing_w_per_n2=0.0, blending_jerk_mps3=0.0, axes=axes)
     return table, spec
 
 
@@ -415,10 +415,12 @@ def compress_table(problem, table: LookupTable, max_bytes: int, dtype: str = "fl
 
     keep = switch_nodes(problem, source)
     d = problem.design
-    mu_lo = float(min(d.mu)) if kind == "grid" else float(d.robust_min_mu)
-    # half the checker's tolerance: the straight line's miss of the ideal split where grip leaves no margin
-    spacing = [(mu_lo, float(source.axes[0].values[-1]), ideal_split_max_gap_g(problem, 0.5 * CHECK_TOL_N))] + \
-        [None] * (len(source.axes) - 1)
+    # half the checker's tolerance: the straight line's miss of the ideal split where grip leaves no margin, on
+    # the grip a table holds (a grid table: every grip between its nodes; a robust one: its design grip, the one
+    # it is certified at)
+    top = float(source.axes[0].values[-1])
+    edge = (float(min(d.mu)), min(float(max(d.mu)), top)) if kind == "grid" else (float(d.robust_min_mu),) * 2
+    spacing = [(*edge, ideal_split_max_gap_g(problem, 0.5 * CHECK_TOL_N))] + [None] * (len(source.axes) - 1)
     refine = []
     kept = select_nodes(source, fits, keep=keep, max_gap=spacing)
     for _ in range(REFINE_ROUNDS + 1):

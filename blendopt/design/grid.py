@@ -65,7 +65,8 @@ from blendopt.lut import LookupTable
 
 def design_table(problem, architecture: str, kind: str = "grid", *, solver: str = "auto", backoff: bool | None = None,
                  check_points: int | None = None, progress=None, smoothing_w_per_n2: float | None = None,
-                 axes: tuple | None = None, **spec_overrides) -> LookupTable:
+                 axes: tuple | None = None, blending_jerk_mps3: float | None = None,
+                 **spec_overrides) -> LookupTable:
     """Design, certify and check the optimal table of ``problem`` for an architecture.
 
     Parameters
@@ -87,6 +88,10 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
         Drivability smoothing weight [W/N^2] (series only; 0: none): the certified table's regen
         surfaces are smoothed afterwards by :func:`blendopt.design.smooth.smooth_table`. Default:
         ``[design] drivability_weight_w_per_n2`` for a series table, none for a parallel one.
+    blending_jerk_mps3 : float, optional
+        Pedal jerk [m/s^3] of the blending-rate limit (series only; 0: none): the friction steps between cells
+        are brought within what the brakes build up (:func:`blendopt.design.blending.rate_limit_table`).
+        Default: ``[design] blending_jerk_mps3`` for a series table, none for a parallel one.
     axes : tuple of Axis, optional
         The table's axes instead of :func:`design_axes`'s (the compressor's fewer nodes:
         :func:`blendopt.design.compress.compress_table`); the same names and order.
@@ -136,4 +141,10 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
         from blendopt.design.smooth import smooth_table
 
         table = smooth_table(problem, table, smoothing_w_per_n2, check_points)
+    if blending_jerk_mps3 is None:
+        blending_jerk_mps3 = getattr(d, "blending_jerk_mps3", None) if architecture == "series" else None
+    if blending_jerk_mps3:
+        from blendopt.design.blending import rate_limit_table
+
+        table = rate_limit_table(problem, table, blending_jerk_mps3, check_points, progress=progress)
     return table
