@@ -206,22 +206,18 @@ def design_axes(problem, spec) -> tuple[Axis, ...]:
     flat_decel = _merge_nodes(values, extra_z, 0.0, d.decel_max_g)  # the flat-road axis before issue 21
     speeds = np.asarray(d.speed_mps, float)
     extra_v = []
-    if problem.powertrain is not None:
-        r = problem.powertrain.wheel_radius_m
-        for u in problem.powertrain.units:
-            m = u.motor
-            for rpm in (m.regen_cutoff_rpm, m.regen_fade_start_rpm, m.regen_base_speed_rpm):
-                extra_v.append(float(ptm.vehicle_speed_mps(u, rpm, r)))
-            # the speed limit: the envelope steps to zero there, a jump no single node represents; where it lies
-            # inside the listed axis (a longer gear than the axis was written for) it is a pair of nodes, the
-            # first just below it, so that interpolation never spreads the zero beyond the limit into the speeds
-            # below it
-            v_max = float(ptm.vehicle_speed_mps(u, m.max_speed_rpm, r))
-            if v_max < speeds[-1] * (1.0 - 1e-6):
-                extra_v += [v_max * (1.0 - SPEED_LIMIT_GAP), v_max]
-            if m.regen_fade_start_rpm > m.regen_cutoff_rpm:
-                for rpm in np.linspace(m.regen_cutoff_rpm, m.regen_fade_start_rpm, FADE_SUBINTERVALS + 1)[1:-1]:
-                    extra_v.append(float(ptm.vehicle_speed_mps(u, rpm, r)))
+    units = problem.powertrain.units if problem.powertrain is not None else ()
+    for u, (corners, v_max) in zip(units, motor_speeds_mps(problem), strict=True):
+        extra_v += corners
+        # the speed limit: the envelope steps to zero there, a jump no single node represents; where it lies
+        # inside the listed axis (a longer gear than the axis was written for) it is a pair of nodes, the first
+        # just below it, so that interpolation never spreads the zero beyond the limit into the speeds below it
+        if v_max < speeds[-1] * (1.0 - 1e-6):
+            extra_v += [v_max * (1.0 - SPEED_LIMIT_GAP), v_max]
+        m = u.motor
+        if m.regen_fade_start_rpm > m.regen_cutoff_rpm:
+            for rpm in np.linspace(m.regen_cutoff_rpm, m.regen_fade_start_rpm, FADE_SUBINTERVALS + 1)[1:-1]:
+                extra_v.append(float(ptm.vehicle_speed_mps(u, rpm, problem.powertrain.wheel_radius_m)))
     listed_speed = _merge_nodes(speeds * KMH_PER_MPS, [x * KMH_PER_MPS for x in extra_v], speeds[0] * KMH_PER_MPS,
                                 speeds[-1] * KMH_PER_MPS)
     extra_s = [problem.battery.regen_full_below_soc, problem.battery.regen_max_soc] if problem.battery else []
@@ -251,6 +247,21 @@ def design_axes(problem, spec) -> tuple[Axis, ...]:
 
 
 
+def motor_speeds_mps(problem) -> list[tuple[list[float], float]]:
+    """Per drive unit, the vehicle speeds [m/s] where its regen envelope kinks (cut-off, fade start,
+    constant-power corner) and its speed limit."""
+    if problem.powertrain is None:
+        return []
+    r = problem.powertrain.wheel_radius_m
+    out = []
+    for u in problem.powertrain.units:
+        m = u.motor
+        corners = [float(ptm.vehicle_speed_mps(u, rpm, r))
+                   for rpm in (m.regen_cutoff_rpm, m.regen_fade_start_rpm, m.regen_base_speed_rpm)]
+        out.append((corners, float(ptm.vehicle_speed_mps(u, m.max_speed_rpm, r))))
+    return out
+
+
 def switch_points(problem, brake_rate: bool = True) -> dict[str, list[float]]:
     """Per axis name, the places where a rule or a limit switches (what :func:`design_axes` puts nodes on,
     pairs included; the fade band's subdivisions and the listed nodes are not switches).
@@ -266,14 +277,9 @@ def switch_points(problem, brake_rate: bool = True) -> dict[str, list[float]]:
     else:
         decel = list(problem.regulation.stability_decel_range_g[:1])
     speed = []
-    if problem.powertrain is not None:
-        r = problem.powertrain.wheel_radius_m
-        for u in problem.powertrain.units:
-            m = u.motor
-            for rpm in (m.regen_cutoff_rpm, m.regen_fade_start_rpm, m.regen_base_speed_rpm):
-                speed.append(float(ptm.vehicle_speed_mps(u, rpm, r)) * KMH_PER_MPS)
-            v_max = float(ptm.vehicle_speed_mps(u, m.max_speed_rpm, r))
-            speed += [v_max * (1.0 - SPEED_LIMIT_GAP) * KMH_PER_MPS, v_max * KMH_PER_MPS]
+    for corners, v_max in motor_speeds_mps(problem):
+        speed += [x * KMH_PER_MPS for x in corners] + [v_max * (1.0 - SPEED_LIMIT_GAP) * KMH_PER_MPS,
+                                                     v_max * KMH_PER_MPS]
     soc = []
     if problem.battery is not None:
         b = problem.battery

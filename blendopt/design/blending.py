@@ -47,9 +47,8 @@ import math
 
 import numpy as np
 
-from blendopt.design.certify import axle_units, table_stored_power_w
+from blendopt.design.certify import axle_units, table_spec_and_points, table_stored_power_w
 from blendopt.design.reduce import (
-    DesignSpec,
     reduce_points,
     tightening_from_meta,
     unit_infos,
@@ -268,15 +267,13 @@ def rate_limit_table(problem, table, jerk_mps3: float, check_points: int | None 
     before = rate_excess_n(table, problem, jerk_mps3)
     (ld_f, ld_r), (ls_f, ls_r) = rate_limits(table, problem, jerk_mps3)
     shape = table.values.shape[:-1]
-    grids = np.meshgrid(*(a.values for a in table.axes), indexing="ij")
-    z, v, s = grids[0].ravel(), grids[1].ravel() / KMH_PER_MPS, grids[2].ravel()
+    spec, (z, v, s, mu) = table_spec_and_points(table)
     d = meta.get("design", {})
-    names = table.axis_names
-    mu = grids[names.index("mu")].ravel() if "mu" in names else np.full(z.size, float(d.get("robust_min_mu", 0.3)))
     n = z.size
     units = len(unit_infos(problem))
-    spec = DesignSpec.from_meta(meta)
-    lat = grids[names.index("lateral_g")].ravel() if "lateral_g" in names else 0.0
+    names = table.axis_names
+    lat = (np.meshgrid(*(a.values for a in table.axes), indexing="ij")[names.index("lateral_g")].ravel()
+           if "lateral_g" in names else 0.0)
     red = reduce_points(problem, spec, z, v, s, mu, tightening_from_meta(meta, n, units), lat)
     feasible = np.asarray(table.feasible, bool)
     stored0 = np.asarray(table.stored_power_w, float)
