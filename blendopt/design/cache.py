@@ -6,8 +6,12 @@ file name holds the problem's design digest (``Problem.design_digest``: the sect
 architecture, the table kind and the blendopt version, so a changed parameter of the design, a new version
 or another architecture designs a new table (another start SoC or strategy parameter does not).
 
-An entry is served only when it passes every check of a table read (:meth:`LookupTable.from_json`: a regular
-file under the size limit, finite non-negative forces, its table digest recomputed) and of the problem
+An entry is a table in numpy's uncompressed ``.npz`` form (:func:`table_to_npz`: the JSON header of
+:meth:`LookupTable.to_dict`, with its ``table_digest``, and the arrays as stored), read about 20 times faster than
+the 27 MB JSON of a full urban table (a sweep writes one per task, every table-driven run reads one). An entry
+is served only when it passes every check of a table read (:func:`table_from_npz`: a regular file under the size
+limit, only the expected members, each stored uncompressed and holding no Python objects, then
+:meth:`LookupTable.from_dict`: finite non-negative forces, its table digest recomputed) and of the problem
 (:func:`blendopt.strategies.optimal.check_table`: architecture, kind, design digest, axes, regen only where a
 motor is, the force balance). One that fails is never served: a :class:`~blendopt.errors.BlendoptWarning`
 names the file and what is wrong, and the table is designed again and written over it. Writes are atomic
@@ -21,14 +25,19 @@ table-driven strategies call (:func:`blendopt.strategies.optimal.table_for`).
 from __future__ import annotations
 
 import hashlib
+import io
+import json
 import os
 import warnings
+import zipfile
 from pathlib import Path
+
+import numpy as np
 
 from blendopt._version import __version__
 from blendopt.errors import BlendoptError, BlendoptWarning
-from blendopt.io import write_text
-from blendopt.lut import LookupTable
+from blendopt.io import FileLimitError, read_bytes_limited, write_bytes
+from blendopt.lut import MAX_JSON_DEPTH, MAX_TABLE_BYTES, LookupTable
 
 
 def cache_dir() -> Path:
@@ -40,6 +49,9 @@ def cache_dir() -> Path:
     base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
     return base / "blendopt"
 
+
+SUFFIX = ".npz"  # the cache's file format (table_to_npz); earlier versions wrote .json entries, never read now
+NPZ_ARRAYS = ("values", "fallback", "feasible", "status_names", "status_codes", "gap_w", "stored_power_w")
 
 DESIGN_REVISION = 12  # bump when the designer's output changes for the same problem and version (11: table_digest; 12: issue 21's rule set and braking-rate axis)
 
@@ -64,11 +76,11 @@ def cached_entry(problem, architecture: str, kind: str = "grid") -> tuple[Path, 
     """
     from blendopt.strategies.optimal import check_table
 
-    path = cache_dir() / f"{cache_key(problem, architecture, kind)}.json"
+    path = cache_dir() / f"{cache_key(problem, architecture, kind)}{SUFFIX}"
     if not os.path.lexists(path):
         return path, None, "missing"
     try:
-        table = LookupTable.from_json(path)
+        table = table_from_npz(path)
         return path, check_table(problem, architecture, table, kind, where=str(path)), ""
     except BlendoptError as exc:
         return path, None, str(exc).removeprefix(f"{path}: ")
@@ -113,7 +125,7 @@ def cached_table(problem, architecture: str, kind: str = "grid", progress=None, 
     table = design_table(problem, architecture, kind, progress=progress)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_text(path, table.to_json())
+        write_bytes(path, table_to_npz(table))
     except OSError as exc:
         raise BlendoptError(f"{path}: the table cache cannot be written ({exc.strerror}); "
                             f"set BLENDOPT_CACHE to a writable folder") from None
@@ -123,3 +135,66 @@ def cached_table(problem, architecture: str, kind: str = "grid", progress=None, 
 def provider(problem, architecture: str, kind: str = "grid") -> LookupTable:
     """The ``blendopt.table_providers`` entry point: the cached table of an architecture (grid by default)."""
     return cached_table(problem, architecture, kind)
+
+
+def table_to_npz(table: LookupTable) -> bytes:
+    """A table as an uncompressed ``.npz``: ``header`` (the UTF-8 JSON of :meth:`LookupTable.to_dict` without its
+    arrays, ``table_digest`` included) and the arrays of :data:`NPZ_ARRAYS` as the table holds them (NaN where
+    a cell has no gap; the status as its distinct strings and a code per cell). The table is verified first, as
+    for JSON."""
+    doc = table.to_dict_header()
+    names, codes = np.unique(table.status.astype(str), return_inverse=True)
+    buf = io.BytesIO()
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    np.savez(buf, header=np.frombuffer(text, dtype=np.uint8),
+             values=table.values, fallback=table.fallback, feasible=table.feasible,
+             status_names=names, status_codes=codes.reshape(table.status.shape).astype(np.uint32),
+             gap_w=table.gap_w, stored_power_w=table.stored_power_w)
+    return buf.getvalue()
+
+
+def table_from_npz(path) -> LookupTable:
+    """Read and verify a cache entry written by :func:`table_to_npz` (a one-line error for a bad file).
+
+    A regular file of at most :data:`~blendopt.lut.MAX_TABLE_BYTES`; a zip holding exactly the members
+    ``header.npy`` and one per :data:`NPZ_ARRAYS`, each stored uncompressed (so its size is bounded by the
+    file's: no zip bomb) and loaded without pickle; the header JSON at most
+    :data:`~blendopt.lut.MAX_JSON_DEPTH` deep; then every check of :meth:`LookupTable.from_dict`, its table
+    digest required and recomputed.
+    """
+    name = str(path) if len(str(path)) <= 200 else str(path)[:197] + "..."
+    try:
+        raw = read_bytes_limited(path, MAX_TABLE_BYTES)
+    except FileLimitError as exc:
+        raise BlendoptError(f"{name}: {exc.reason}") from None
+    want = {f"{k}.npy" for k in ("header", *NPZ_ARRAYS)}
+    try:
+        with zipfile.ZipFile(io.BytesIO(raw)) as zf:
+            infos = zf.infolist()
+            names = {i.filename for i in infos}
+            if names != want or len(infos) != len(want):
+                raise BlendoptError(f"{name}: not a blendopt table cache entry (members {sorted(names)[:8]}, "
+                                    f"expected {sorted(want)})")
+            if any(i.compress_type != zipfile.ZIP_STORED or i.file_size > len(raw) for i in infos):
+                raise BlendoptError(f"{name}: not a blendopt table cache entry (a compressed member)")
+        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
+            arrays = {k: z[k] for k in ("header", *NPZ_ARRAYS)}
+        text = arrays.pop("header")
+        if text.dtype != np.uint8 or text.ndim != 1:
+            raise BlendoptError(f"{name}: not a blendopt table cache entry (its header is not UTF-8 bytes)")
+        header = json.loads(text.tobytes().decode("utf-8"))
+    except BlendoptError:
+        raise
+    except RecursionError:
+        raise BlendoptError(f"{name}: not a blendopt table cache entry (nested more than {MAX_JSON_DEPTH} deep)"
+                            ) from None
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, UnicodeDecodeError) as exc:
+        raise BlendoptError(f"{name}: not a blendopt table cache entry ({type(exc).__name__}: {str(exc)[:80]})"
+                            ) from None
+    if not isinstance(header, dict):
+        raise BlendoptError(f"{name}: not a blendopt table cache entry (its header is not a JSON object)")
+    names, codes = arrays.pop("status_names"), arrays.pop("status_codes")
+    if names.dtype.kind != "U" or names.ndim != 1 or codes.dtype.kind != "u" or (codes.size and codes.max() >= names.size):
+        raise BlendoptError(f"{name}: status: expected a solver status (a string) per cell")
+    doc = {**header, **arrays, "status": names.astype(object)[codes]}
+    return LookupTable.from_dict(doc, name, require_digest=True)

@@ -387,28 +387,28 @@ def test_table_on_the_fly_is_cached_by_design_digest(tmp_path, monkeypatch):
     pb = coarse(tmp_path, "urban_fwd", step=0.2, speeds="[0.0, 60.0]", soc="[0.5, 0.6]", mu="[0.6, 1.0]")
     assert cache_dir() == tmp_path / "cache"
     t1 = cached_table(pb, "series")
-    files = list((tmp_path / "cache").glob("*.json"))
-    assert len(files) == 1 and pb.digest[:12] in files[0].read_text()
+    files = list((tmp_path / "cache").glob("*.npz"))
+    assert len(files) == 1 and pb.digest[:12].encode() in files[0].read_bytes()
     t2 = cached_table(pb, "series")
     assert t2.digest() == t1.digest()
-    assert files[0].stat().st_mtime == list((tmp_path / "cache").glob("*.json"))[0].stat().st_mtime
+    assert files[0].stat().st_mtime == list((tmp_path / "cache").glob("*.npz"))[0].stat().st_mtime
     # a variant (a sweep's: one number changed with dataclasses.replace) is not served the base car's table
     variant = dataclasses.replace(pb, vehicle=dataclasses.replace(pb.vehicle, wheel_radius_m=0.33))
     with pytest.raises(BlendoptError, match="other parameters"):
         make_strategy("optimal_series", variant, table=t1)
     t3 = cached_table(variant, "series")
-    assert len(list((tmp_path / "cache").glob("*.json"))) == 2
+    assert len(list((tmp_path / "cache").glob("*.npz"))) == 2
     assert t3.meta["design_digest"] == variant.design_digest != t1.meta["design_digest"]
     # another start SoC changes no design: the same table, from the cache, and a given one is accepted
     soc = dataclasses.replace(pb, simulation=dataclasses.replace(pb.simulation, initial_soc=0.5))
     assert cached_table(soc, "series").digest() == t1.digest()
-    assert len(list((tmp_path / "cache").glob("*.json"))) == 2
+    assert len(list((tmp_path / "cache").glob("*.npz"))) == 2
     make_strategy("optimal_series", soc, table=t1)
     # a table without a design digest (by hand, or from before design digests), or with an empty one, is refused
     # (issue 26: nothing says what it was designed for; before, one with the problem digest alone ran)
-    from blendopt.lut import LookupTable
+    from blendopt.design.cache import table_from_npz
 
-    old = LookupTable.from_json(files[0])
+    old = table_from_npz(files[0])
     for value in (None, "", 0, False):
         old.meta["design_digest"] = value
         with pytest.raises(BlendoptError, match="meta.design_digest: expected the design digest"):

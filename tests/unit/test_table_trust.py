@@ -210,42 +210,59 @@ def test_json_export_of_a_table_with_nan_is_refused_not_written(designed):
 
 
 def _entry(problem, kind="grid"):
-    from blendopt.design.cache import cache_dir, cache_key
+    from blendopt.design.cache import SUFFIX, cache_dir, cache_key
 
-    return cache_dir() / f"{cache_key(problem, 'series', kind)}.json"
+    return cache_dir() / f"{cache_key(problem, 'series', kind)}{SUFFIX}"
+
+
+def _npz(doc: dict, compressed: bool = False, extra: dict | None = None, header: bytes | None = None) -> bytes:
+    """A cache entry written by hand from a table document (as to_dict gives, tampered or not), the way the cache
+    stores one: the JSON header as UTF-8 bytes, the arrays as numpy arrays, the status as names and codes."""
+    import io
+
+    arrays = {k: doc[k] for k in ("values", "fallback", "feasible", "status", "gap_w", "stored_power_w")}
+    head = header if header is not None else json.dumps({k: v for k, v in doc.items() if k not in arrays}).encode()
+    names, codes = np.unique(np.asarray(arrays.pop("status"), dtype=str), return_inverse=True)
+    members = {"header": np.frombuffer(head, dtype=np.uint8), "status_names": names,
+               "status_codes": codes.reshape(np.shape(doc["feasible"])).astype(np.uint32),
+               **{k: np.asarray(_none_to_nan(v), dtype=bool if k == "feasible" else float) for k, v in arrays.items()},
+               **(extra or {})}
+    buf = io.BytesIO()
+    (np.savez_compressed if compressed else np.savez)(buf, **members)
+    return buf.getvalue()
 
 
 CACHE_TAMPER = {
-    "nan cell": lambda d: _set(d, float("nan")),
-    "regen zeroed, right design digest": _regen_off,
-    "regen zeroed and re-signed": lambda d: resign(_regen_off(d)),
-    "400-digit integer": None,
-    "nested 200,000 deep": None,
-    "meta.design a string (re-signed)": lambda d: resign(_meta(design="x")(d)),
-    "not JSON": None,
-    "empty": None,
+    "nan cell": lambda d: _npz(_set(d, float("nan"))),
+    "regen zeroed, right design digest": lambda d: _npz(_regen_off(d)),
+    "regen zeroed and re-signed": lambda d: _npz(resign(_regen_off(d))),
+    "meta.design a string (re-signed)": lambda d: _npz(resign(_meta(design="x")(d))),
+    "400-digit integer in the header": lambda d: _npz(d, header=b'{"format": "blendopt-lut/1", "n": ' + b"9" * 400
+                                                         + b"}"),
+    "header nested 200,000 deep": lambda d: _npz(d, header=b"[" * 200_000 + b"]" * 200_000),
+    "compressed members (a zip bomb's form)": lambda d: _npz(d, compressed=True),
+    "an extra member": lambda d: _npz(d, extra={"more": np.zeros(3)}),
+    "a pickled object array": lambda d: _npz(d, extra={"more": np.array([{"a": 1}], dtype=object)}),
+    "not a zip": lambda d: b"{",
+    "empty": lambda d: b"",
+    "the JSON table itself": lambda d: json.dumps(d).encode(),
 }
-RAW = {"400-digit integer": '{"format": "blendopt-lut/1", "n": ' + "9" * 400 + "}",
-       "nested 200,000 deep": "[" * 200_000 + "]" * 200_000, "not JSON": "{", "empty": ""}
 
 
 @pytest.mark.parametrize("case", list(CACHE_TAMPER))
 def test_a_tampered_cache_entry_is_redesigned_not_served(designed, tmp_path, monkeypatch, case):
-    from blendopt.design.cache import cached_table
+    from blendopt.design.cache import cached_table, table_from_npz
 
     monkeypatch.setenv("BLENDOPT_CACHE", str(tmp_path / "cache"))
     problem, good = designed["fwd"], designed["grid"]
     path = _entry(problem)
     path.parent.mkdir(parents=True)
-    if case in RAW:
-        path.write_text(RAW[case])
-    else:
-        path.write_text(json.dumps(CACHE_TAMPER[case](json.loads(good.to_json()))))
+    path.write_bytes(CACHE_TAMPER[case](json.loads(good.to_json())))
     with pytest.warns(BlendoptWarning, match=f"{path}: a bad table cache entry") as rec:
         table = cached_table(problem, "series")
     assert len([w for w in rec if issubclass(w.category, BlendoptWarning)]) == 1
     assert table.digest() == good.digest()  # designed again: the table a fresh design gives
-    assert LookupTable.from_json(path).digest() == good.digest()  # and written over the bad entry
+    assert table_from_npz(path).digest() == good.digest()  # and written over the bad entry
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert cached_table(problem, "series").digest() == good.digest()  # now served, no warning
@@ -258,7 +275,9 @@ def test_a_robust_table_renamed_into_the_grid_slot_is_not_served(designed, tmp_p
     problem = designed["fwd"]
     grid_slot = _entry(problem, "grid")
     grid_slot.parent.mkdir(parents=True)
-    grid_slot.write_text(designed["robust"].to_json())
+    from blendopt.design.cache import table_to_npz
+
+    grid_slot.write_bytes(table_to_npz(designed["robust"]))
     with pytest.warns(BlendoptWarning, match="meta.kind: expected a grid table, got 'robust'"):
         table = cached_table(problem, "series", "grid")
     assert table.meta["kind"] == "grid" and "mu" in table.axis_names
@@ -304,8 +323,10 @@ def test_three_processes_designing_the_same_table_at_once_agree(designed, tmp_pa
     assert all(p.returncode == 0 for p in procs), [o[1][-300:] for o in outs]
     assert {o[0].strip() for o in outs} == {designed["grid"].digest()}
     files = sorted(Path(tmp_path / "cache").iterdir())
-    assert [f.suffix for f in files] == [".json"]  # one entry, no temporary file left
-    assert LookupTable.from_json(files[0]).digest() == designed["grid"].digest()
+    assert [f.suffix for f in files] == [".npz"]  # one entry, no temporary file left
+    from blendopt.design.cache import table_from_npz
+
+    assert table_from_npz(files[0]).digest() == designed["grid"].digest()
 
 
 # ---------------------------------------------------------------------------
