@@ -275,21 +275,16 @@ class LookupTable:
             "meta": self._cached("meta_json", lambda: _jsonable(self.meta)),
         }
 
-    def to_dict_header(self) -> dict:
-        """:meth:`to_dict` without its arrays (``table_digest`` and ``blendopt_version`` included), verified."""
-        verify_table(self, "lookup table")
-        doc = self._header()
-        doc["table_digest"] = self.digest()
-        doc["blendopt_version"] = self.meta.get("blendopt_version", __version__)
-        return doc
-
     def to_dict(self) -> dict:
         """A JSON-able dict (values as nested lists in C order, shortest round-trip floats) with ``table_digest``.
 
         The table is verified first (:func:`verify_table`): a table with a non-finite or impossible value is
         never written (a one-line error names the cell).
         """
-        doc = self.to_dict_header()
+        verify_table(self, "lookup table")
+        doc = self._header()
+        doc["table_digest"] = self.digest()
+        doc["blendopt_version"] = self.meta.get("blendopt_version", __version__)
         doc["values"] = self.values.tolist()
         doc["fallback"] = self.fallback.tolist()
         doc["feasible"] = self.feasible.tolist()

@@ -37,7 +37,7 @@ import numpy as np
 from blendopt._version import __version__
 from blendopt.errors import BlendoptError, BlendoptWarning
 from blendopt.io import FileLimitError, read_bytes_limited, write_bytes
-from blendopt.lut import MAX_JSON_DEPTH, MAX_TABLE_BYTES, LookupTable
+from blendopt.lut import MAX_JSON_DEPTH, MAX_TABLE_BYTES, LookupTable, verify_table
 
 
 def cache_dir() -> Path:
@@ -142,7 +142,10 @@ def table_to_npz(table: LookupTable) -> bytes:
     arrays, ``table_digest`` included) and the arrays of :data:`NPZ_ARRAYS` as the table holds them (NaN where
     a cell has no gap; the status as its distinct strings and a code per cell). The table is verified first, as
     for JSON."""
-    doc = table.to_dict_header()
+    verify_table(table, "lookup table")  # as to_dict: a table with an impossible value is never written
+    doc = table._header()  # the header of to_dict (axes, outputs, meta), its digest and version
+    doc["table_digest"] = table.digest()
+    doc["blendopt_version"] = table.meta.get("blendopt_version", __version__)
     names, codes = np.unique(table.status.astype(str), return_inverse=True)
     buf = io.BytesIO()
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
