@@ -159,45 +159,70 @@ def table_to_npz(table: LookupTable) -> bytes:
 def table_from_npz(path) -> LookupTable:
     """Read and verify a cache entry written by :func:`table_to_npz` (a one-line error for a bad file).
 
-    A regular file of at most :data:`~blendopt.lut.MAX_TABLE_BYTES`; a zip holding exactly the members
-    ``header.npy`` and one per :data:`NPZ_ARRAYS`, each stored uncompressed (so its size is bounded by the
-    file's: no zip bomb) and loaded without pickle; the header JSON at most
-    :data:`~blendopt.lut.MAX_JSON_DEPTH` deep; then every check of :meth:`LookupTable.from_dict`, its table
-    digest required and recomputed.
+    A regular file of at most :data:`~blendopt.lut.MAX_TABLE_BYTES`; a zip (from its first byte) holding exactly
+    the members ``header.npy`` and one per :data:`NPZ_ARRAYS`, each stored uncompressed (no zip bomb), each a
+    ``.npy`` whose declared shape fits in its stored size (numpy would allocate the declared size before it reads)
+    and holding no Python objects (no pickle); the header JSON at most :data:`~blendopt.lut.MAX_JSON_DEPTH`
+    deep without integers of over 30 digits, as a ``lut.json``; then every check of
+    :meth:`LookupTable.from_dict`, its table digest required and recomputed.
     """
+    from blendopt.lut import _bounded_int, _depth
+
     name = str(path) if len(str(path)) <= 200 else str(path)[:197] + "..."
+
+    def bad(why: str) -> BlendoptError:
+        return BlendoptError(f"{name}: not a blendopt table cache entry ({why})")
+
     try:
         raw = read_bytes_limited(path, MAX_TABLE_BYTES)
     except FileLimitError as exc:
         raise BlendoptError(f"{name}: {exc.reason}") from None
     want = {f"{k}.npy" for k in ("header", *NPZ_ARRAYS)}
     try:
+        if raw[:4] != b"PK\x03\x04":
+            raise bad("not a zip from its first byte")
+        arrays = {}
         with zipfile.ZipFile(io.BytesIO(raw)) as zf:
             infos = zf.infolist()
             names = {i.filename for i in infos}
             if names != want or len(infos) != len(want):
-                raise BlendoptError(f"{name}: not a blendopt table cache entry (members {sorted(names)[:8]}, "
-                                    f"expected {sorted(want)})")
-            if any(i.compress_type != zipfile.ZIP_STORED or i.file_size > len(raw) for i in infos):
-                raise BlendoptError(f"{name}: not a blendopt table cache entry (a compressed member)")
-        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in ("header", *NPZ_ARRAYS)}
+                raise bad(f"members {sorted(names)[:8]}, expected {sorted(want)}")
+            for info in infos:
+                if info.compress_type != zipfile.ZIP_STORED or info.file_size > len(raw):
+                    raise bad("a compressed member")
+                with zf.open(info) as f:
+                    version = np.lib.format.read_magic(f)
+                    if version not in ((1, 0), (2, 0)):
+                        raise bad(f"{info.filename}: .npy version {version}")
+                    read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                                   else np.lib.format.read_array_header_2_0)
+                    shape, _, dtype = read_header(f)
+                    if dtype.hasobject:
+                        raise bad(f"{info.filename}: Python objects (pickled data)")
+                    if int(np.prod(shape, dtype=np.float64)) * dtype.itemsize > info.file_size:
+                        raise bad(f"{info.filename}: a shape {shape} larger than the member holds")
+                    f.seek(0)
+                    arrays[info.filename[:-4]] = np.lib.format.read_array(f, allow_pickle=False)
         text = arrays.pop("header")
         if text.dtype != np.uint8 or text.ndim != 1:
-            raise BlendoptError(f"{name}: not a blendopt table cache entry (its header is not UTF-8 bytes)")
-        header = json.loads(text.tobytes().decode("utf-8"))
+            raise bad("its header is not UTF-8 bytes")
+        header = json.loads(text.tobytes().decode("utf-8"), parse_int=_bounded_int)
+        if not isinstance(header, dict):
+            raise bad("its header is not a JSON object")
+        if _depth(header, MAX_JSON_DEPTH) > MAX_JSON_DEPTH:
+            raise bad(f"its header nested more than {MAX_JSON_DEPTH} deep")
+        names, codes = arrays.pop("status_names"), arrays.pop("status_codes")
+        if names.dtype.kind != "U" or names.ndim != 1 or codes.dtype.kind != "u" or (
+                codes.size and codes.max() >= names.size):
+            raise BlendoptError(f"{name}: status: expected a solver status (a string) per cell")
+        doc = {**header, **arrays, "status": names.astype(object)[codes]}
+        return LookupTable.from_dict(doc, name, require_digest=True)
     except BlendoptError:
         raise
     except RecursionError:
-        raise BlendoptError(f"{name}: not a blendopt table cache entry (nested more than {MAX_JSON_DEPTH} deep)"
-                            ) from None
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, UnicodeDecodeError) as exc:
-        raise BlendoptError(f"{name}: not a blendopt table cache entry ({type(exc).__name__}: {str(exc)[:80]})"
-                            ) from None
-    if not isinstance(header, dict):
-        raise BlendoptError(f"{name}: not a blendopt table cache entry (its header is not a JSON object)")
-    names, codes = arrays.pop("status_names"), arrays.pop("status_codes")
-    if names.dtype.kind != "U" or names.ndim != 1 or codes.dtype.kind != "u" or (codes.size and codes.max() >= names.size):
-        raise BlendoptError(f"{name}: status: expected a solver status (a string) per cell")
-    doc = {**header, **arrays, "status": names.astype(object)[codes]}
-    return LookupTable.from_dict(doc, name, require_digest=True)
+        raise bad(f"nested more than {MAX_JSON_DEPTH} deep") from None
+    except MemoryError:
+        raise bad("larger than memory") from None
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, UnicodeDecodeError, TypeError,
+            AttributeError, IndexError, OverflowError) as exc:
+        raise bad(f"{type(exc).__name__}: {str(exc)[:80]}") from None

@@ -215,16 +215,21 @@ def _gap_ok(x, kept: list, j: int, mg) -> bool:
 
 
 def _spaced(x, fixed: set, lo: float, hi: float, gap: float) -> list[int]:
-    """Fewest nodes of ``x`` (sorted) including ``fixed`` with no gap over ``gap`` inside [lo, hi] (greedy)."""
-    out = sorted(fixed)
-    chosen = set(out)
+    """Fewest nodes of ``x`` (sorted) including ``fixed`` with no gap over ``gap`` where an interval meets
+    [lo, hi]: from each kept node, the farthest node the next interval may reach (an interval wholly below ``lo``
+    or above ``hi`` is free), the classic greedy cover, which is optimal for intervals on a line."""
+    chosen = set(fixed) | {0, x.size - 1}
+
+    def ok(a: int, b: int) -> bool:
+        return x[b] - x[a] <= gap or x[b] <= lo or x[a] >= hi
+
     i = 0
     while i < x.size - 1:
-        nxt = min((f for f in chosen if f > i), default=x.size - 1)
-        if x[nxt] - x[i] <= gap or x[nxt] <= lo or x[i] >= hi:
+        nxt = min(f for f in chosen if f > i)
+        if ok(i, nxt):
             i = nxt
             continue
-        far = max((m for m in range(i + 1, nxt + 1) if x[m] - x[i] <= gap), default=i + 1)
+        far = max((m for m in range(i + 1, nxt) if ok(i, m)), default=i + 1)
         chosen.add(far)
         i = far
     return sorted(chosen)

@@ -434,7 +434,7 @@ def read_log(path: str | Path, mapping: str | Path | LogMapping) -> Log:
                      f"{_where(lines, k, t)} (t = {t[k]:g} s; more than {mapping.splice_g:g} g: a splice of two recordings): split there")
     mask = v_fin.copy()
     if lines is not None:  # on the log's own raster (a resampled log is straight between samples by construction)
-        for a, b in _interpolated_stretches(q_values, limit):
+        for a, b in _interpolated_stretches(q_values, max(limit, int(math.ceil(MIN_FILL_S / step)))):
             mask[a:b] = False
             notes.append(f"{_where(lines, a, t)} to {_where(lines, b - 1, t)} (t = {t[a]:g} to {t[b - 1]:g} s, "
                          f"{t[b - 1] - t[a]:g} s): speed ({v_raw[a] * 3.6:.1f} -> {v_raw[b - 1] * 3.6:.1f} km/h) and "
@@ -496,30 +496,36 @@ def read_log(path: str | Path, mapping: str | Path | LogMapping) -> Log:
 
 
 FAST_QUANTITIES = ("speed", "motor_torque", "battery_current", "battery_voltage")
+MIN_FILL_S = 2.0  # [s] the shortest stretch taken for a fill (and at least MIN_FILL_SAMPLES samples), whatever max_gap_s
+MIN_FILL_SAMPLES = 20
 
 
 def _interpolated_stretches(q_values: dict, limit: int) -> list[tuple[int, int]]:
     """Sample ranges ``[a, b)`` a logger or publisher filled by linear interpolation across a gap in recording.
 
     A measured signal at 10 Hz is never a straight line for long: sensor noise and the driver move speed, motor
-    torque and battery current off any line within a few samples. A stretch longer than ``limit`` samples (the
-    mapping's ``max_gap_s``) where speed *and* every other fast channel present (:data:`FAST_QUANTITIES`) lie on
-    one straight line each within their resolution (the second difference at most two quanta: what rounding an
-    exact line to the log's digits gives; the quantum is the channel's smallest non-zero step in the log), while
-    speed and at least one other fast channel change, is such a fill: no data, so it is left out of the replay
-    (both sides, measured and simulated). Standing still (speed constant) is never taken for one. The TU Munich
+    torque and battery current off any line within a few samples. A stretch of more than ``limit`` samples (the
+    mapping's ``max_gap_s``, at least :data:`MIN_FILL_S` and :data:`MIN_FILL_SAMPLES`) where speed *and* every
+    other fast channel present (:data:`FAST_QUANTITIES`) lie on one straight line each within their resolution
+    (the second difference at most two quanta, and every sample within 1.5 quanta of the line through the
+    stretch's ends: what rounding an exact line to the log's digits gives; the quantum is the channel's smallest
+    non-zero step in the log; a curve that bends slowly passes the first test, not the second), while speed and
+    at least one other fast channel change, is such a fill: no data, so it is left out of the replay (both sides,
+    measured and simulated). Standing still (speed constant) is never taken for one. The TU Munich
     TripB02 holds one: 39.3-199.1 s, speed 5.2 -> 35.2 km/h, motor torque 22 -> 153 N m and heating power 7.7 ->
     39.8 kW, all on straight lines.
     """
     fast = [q for q in FAST_QUANTITIES if q in q_values]
+    limit = max(limit, MIN_FILL_SAMPLES)
     if len(fast) < 2 or q_values["speed"].size < limit + 3:
         return []
     straight = np.ones(q_values["speed"].size - 2, dtype=bool)
+    quanta = {}
     for q in fast:
         x = q_values[q]
         d1 = np.diff(x)
         steps = np.abs(d1[np.isfinite(d1) & (d1 != 0)])
-        quantum = float(steps.min()) if steps.size else 0.0
+        quanta[q] = quantum = float(steps.min()) if steps.size else 0.0
         with np.errstate(invalid="ignore"):
             straight &= np.abs(np.diff(x, 2)) <= 2.0 * quantum * (1 + 1e-9)
     out = []
@@ -529,7 +535,13 @@ def _interpolated_stretches(q_values: dict, limit: int) -> list[tuple[int, int]]
         if b - a - 1 <= limit:
             continue
         moving = [q for q in fast if q_values[q][b - 1] != q_values[q][a]]
-        if "speed" in moving and len(moving) >= 2:
+        if "speed" not in moving or len(moving) < 2:
+            continue
+        k = np.arange(b - a)
+        on_line = all(np.max(np.abs(q_values[q][a:b] - (q_values[q][a] + (q_values[q][b - 1] - q_values[q][a])
+                                                          * k / (b - a - 1)))) <= 1.5 * quanta[q] * (1 + 1e-9)
+                      for q in fast)
+        if on_line:
             out.append((a, b))
     return out
 

@@ -271,7 +271,7 @@ def _bound_section(res) -> list[str]:
             for s, e, label, v in over:
                 broken = v.grip + v.ece + v.stability
                 if broken:  # it stores more by breaking the rules the bound keeps: say so, not "the bound fails"
-                    lines.append(f"- {s} stores {e:.4f} kWh more than the bound of its rules ({label}) by breaking "
+                    lines.append(f"- {s} stores {e:.4f} kWh more than the bound of its rules ({label}) while breaking "
                                  f"them: {broken:g} violation event{'' if broken == 1 else 's'} (grip {v.grip:g}, ECE R13H {v.ece:g}, "
                                  f"stability {v.stability:g}); the bound holds for strategies that keep its rules.")
                 else:

@@ -115,3 +115,37 @@ def test_errors_are_one_line(table):
     par = dataclasses.replace(t, meta={**t.meta, "architecture": "parallel"})
     with pytest.raises(BlendoptError, match="expected a series table"):
         rate_limit_table(pb, par, 10.0)
+
+
+def test_the_limits_by_hand_and_the_direction_of_a_speed_step(table):
+    """The limits of one deceleration row and one speed row by hand (R_a from the calipers, g = 9.81, the
+    vehicle's deceleration with its road load at the higher speed), and the direction along speed: friction
+    rising as the speed falls is a build-up (counted when over its limit), friction falling as it falls a
+    release (never counted)."""
+    import dataclasses
+
+    from blendopt.design.blending import rate_excess_n, rate_limits
+    from blendopt.physics.vehicle import VehicleModel
+
+    pb, t = table
+    rf, rr = friction_rates_n_per_s(pb)
+    (ld_f, ld_r), (ls_f, ls_r) = rate_limits(t, pb, 10.0)
+    z, v = t.axes[0].values, t.axes[1].values / 3.6
+    i, j = 3, 2
+    assert ld_f[i, 0, 0, 0] == pytest.approx(rf * (z[i + 1] - z[i]) * 9.81 / 10.0, rel=1e-12)
+    assert ld_r[i, 0, 0, 0] == pytest.approx(rr * (z[i + 1] - z[i]) * 9.81 / 10.0, rel=1e-12)
+    model = VehicleModel.from_problem(pb)
+    zv = z[i] + float(model.road_load_n(np.array([v[j + 1]]))[0]) / (model.mass_kg * 9.81)
+    assert ls_f[i, j, 0, 0] == pytest.approx(rf * (v[j + 1] - v[j]) / (zv * 9.81), rel=1e-9)
+    # one speed row made to ask for a build-up 100 N over its limit, then the same step as a release
+    k = t.output_index("friction_front_n")
+    feas = t.feasible.copy()
+    feas[:] = False
+    feas[i, j:j + 2, 0, 0] = True
+    for sign, over in ((+1, 1), (-1, 0)):
+        vals = t.values.copy()
+        vals[i, j + 1, 0, 0, k] = 1000.0
+        vals[i, j, 0, 0, k] = 1000.0 + sign * (ls_f[i, j, 0, 0] + 100.0)
+        edited = dataclasses.replace(t, values=vals, feasible=feas)
+        got = rate_excess_n(edited, pb, 10.0)
+        assert got["over"] == over and got["worst_n"] == pytest.approx(100.0 if over else 0.0, abs=1e-6)

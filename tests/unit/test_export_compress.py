@@ -192,3 +192,9 @@ def test_selection_keeps_the_spacing_limit():
     inside = [(a, b) for a, b in zip(z[:-1], z[1:], strict=True) if b > 0.5]
     assert inside and all(b - a <= 0.1 + 1e-12 for a, b in inside)
     assert z[0] == 0.0 and z[-1] == 1.0 and not any(0.0 < v < 0.45 for v in z)
+    # the fewest nodes: 0, then 0.5 (the interval below lo is free), then every 0.1 to 1: 7 (a greedy walking
+    # from 0 in steps of 0.1 keeps 11), and a budget of 7 x 2 cells fits
+    from blendopt.design.compress import _spaced
+
+    assert x[_spaced(x, set(), 0.5, 1.0, 0.1 + 1e-9)].round(6).tolist() == [0.0, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+    assert len(select_nodes(table, lambda sizes: sizes[0] * sizes[1] <= 14, max_gap=[(0.5, 1.0, 0.1 + 1e-9), None])[0]) == 7

@@ -81,7 +81,7 @@ def test_a_gap_filled_by_interpolation_in_the_published_trip_is_left_out():
     assert any("t = 39.3 to 99.9 s" in n and "interpolated across a recording gap" in n for n in log.notes)
 
 
-def _ramp_log(tmp_path, noise_nm: float, v0_kmh: float, dv_kmh: float):
+def _ramp_log(tmp_path, noise_nm: float, v0_kmh: float, dv_kmh: float, bend: float = 0.0):
     """60 s at 10 Hz: 20 s measured, 20 s of straight lines (speed v0 -> v0 + dv, torque 20 -> 120 N m,
     current 10 -> 60 A), 20 s measured, rounded to 2 decimals; ``noise_nm`` on the torque of the middle part."""
     rng = np.random.default_rng(1)
@@ -90,6 +90,7 @@ def _ramp_log(tmp_path, noise_nm: float, v0_kmh: float, dv_kmh: float):
         t = i / 10
         if 200 <= i < 400:
             f = (i - 200) / 199
+            f = f + bend * f * (f - 1)  # bend: a parabola through the same ends (a steady change of rate)
             v, T, I = v0_kmh + dv_kmh * f, 20 + 100 * f + rng.normal(0, noise_nm), 10 + 50 * f
         else:
             base = v0_kmh if i < 200 else v0_kmh + dv_kmh
@@ -110,6 +111,10 @@ def test_interpolated_stretch_found_and_a_measured_one_kept(tmp_path):
     assert _ramp_log(tmp_path, 1.0, 30.0, 20.0).segments == ((0, 600),)
     still = _ramp_log(tmp_path, 0.0, 0.0, 0.0)
     assert not any("interpolated across a recording gap" in n for n in still.notes)
+    # a smooth bend (speed, torque and current each a parabola, rounded like the log: every second difference
+    # within two quanta, yet 1.25 km/h off the straight line at the middle) is a drive, not a fill
+    bent = _ramp_log(tmp_path, 0.0, 30.0, 20.0, bend=0.25)
+    assert bent.segments == ((0, 600),) and not any("interpolated" in n for n in bent.notes)
 
 
 def _write(tmp_path, text: str, name: str = "log.csv") -> Path:

@@ -215,12 +215,18 @@ def _entry(problem, kind="grid"):
     return cache_dir() / f"{cache_key(problem, 'series', kind)}{SUFFIX}"
 
 
-def _npz(doc: dict, compressed: bool = False, extra: dict | None = None, header: bytes | None = None) -> bytes:
-    """A cache entry written by hand from a table document (as to_dict gives, tampered or not), the way the cache
-    stores one: the JSON header as UTF-8 bytes, the arrays as numpy arrays, the status as names and codes."""
-    import io
+_NPZ_DOC_ARRAYS = ("values", "fallback", "feasible", "status", "gap_w", "stored_power_w")
 
-    arrays = {k: doc[k] for k in ("values", "fallback", "feasible", "status", "gap_w", "stored_power_w")}
+
+def _npz(doc: dict, compressed: bool = False, extra: dict | None = None, header: bytes | None = None,
+         lie: bool = False) -> bytes:
+    """A cache entry written by hand from a table document (as to_dict gives, tampered or not), the way the cache
+    stores one: the JSON header as UTF-8 bytes, the arrays as numpy arrays, the status as names and codes;
+    ``extra`` members added or put in place of the cache's; ``lie``: ``values.npy`` declares 2**40 elements."""
+    import io
+    import zipfile
+
+    arrays = {k: doc[k] for k in _NPZ_DOC_ARRAYS}
     head = header if header is not None else json.dumps({k: v for k, v in doc.items() if k not in arrays}).encode()
     names, codes = np.unique(np.asarray(arrays.pop("status"), dtype=str), return_inverse=True)
     members = {"header": np.frombuffer(head, dtype=np.uint8), "status_names": names,
@@ -229,7 +235,16 @@ def _npz(doc: dict, compressed: bool = False, extra: dict | None = None, header:
                **(extra or {})}
     buf = io.BytesIO()
     (np.savez_compressed if compressed else np.savez)(buf, **members)
-    return buf.getvalue()
+    if not lie:
+        return buf.getvalue()
+    head = io.BytesIO()
+    np.lib.format.write_array_header_1_0(head, {"descr": "<f8", "fortran_order": False, "shape": (2 ** 40,)})
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(buf.getvalue())) as zin, zipfile.ZipFile(out, "w", zipfile.ZIP_STORED) as zo:
+        for info in zin.infolist():
+            zo.writestr(info.filename, head.getvalue() + bytes(64) if info.filename == "values.npy"
+                        else zin.read(info.filename))
+    return out.getvalue()
 
 
 CACHE_TAMPER = {
@@ -237,12 +252,16 @@ CACHE_TAMPER = {
     "regen zeroed, right design digest": lambda d: _npz(_regen_off(d)),
     "regen zeroed and re-signed": lambda d: _npz(resign(_regen_off(d))),
     "meta.design a string (re-signed)": lambda d: _npz(resign(_meta(design="x")(d))),
-    "400-digit integer in the header": lambda d: _npz(d, header=b'{"format": "blendopt-lut/1", "n": ' + b"9" * 400
-                                                         + b"}"),
+    "400-digit integer in the header's meta": lambda d: _npz(d, header=json.dumps(
+        {k: v for k, v in d.items() if k not in _NPZ_DOC_ARRAYS}).encode().replace(b'"meta": {', b'"meta": {"n": '
+                                                                                    + b"9" * 400 + b",", 1)),
     "header nested 200,000 deep": lambda d: _npz(d, header=b"[" * 200_000 + b"]" * 200_000),
     "compressed members (a zip bomb's form)": lambda d: _npz(d, compressed=True),
     "an extra member": lambda d: _npz(d, extra={"more": np.zeros(3)}),
-    "a pickled object array": lambda d: _npz(d, extra={"more": np.array([{"a": 1}], dtype=object)}),
+    "a pickled object array in place of the status names": lambda d: _npz(d, extra={
+        "status_names": np.array(sorted(set(np.ravel(d["status"]))), dtype=object)}),
+    "a member declaring a shape larger than it holds": lambda d: _npz(d, extra={"values": np.zeros(3)}, lie=True),
+    "a .npy file in front of the zip": lambda d: np.lib.format.magic(1, 0) + _npz(d),
     "not a zip": lambda d: b"{",
     "empty": lambda d: b"",
     "the JSON table itself": lambda d: json.dumps(d).encode(),
