@@ -29,9 +29,8 @@ from blendopt.params import ActuatorParams
 from blendopt.physics import battery as bat
 from blendopt.physics import powertrain as ptm
 from blendopt.physics.actuators import actuator_model, delayed, friction_step, motor_step
-from blendopt.sim.backward import evaluate
-from blendopt.sim.forward import ForwardPass, reference
-from blendopt.sim.prepare import Prepared, prepare_trace
+from blendopt.sim.forward import ForwardPass, evaluate_driven, reference
+from blendopt.sim.prepare import Prepared
 
 
 def actuated_trace(prep: Prepared, strategy, cycle, actuators: ActuatorParams) -> ForwardPass:
@@ -140,15 +139,7 @@ def actuated_trace(prep: Prepared, strategy, cycle, actuators: ActuatorParams) -
 def run(prep: Prepared, strategy, cycle, actuators: ActuatorParams) -> tuple:
     """Forward mode with actuators: (the trace, its KPI sums) of :func:`actuated_trace`'s motion, evaluated as a
     backward run (as :func:`blendopt.sim.forward.run`); the trace's ``reference_speed_mps`` is the cycle's."""
-    fp = actuated_trace(prep, strategy, cycle, actuators)
-    ref_cycle, v = fp.reference, fp.speed_mps
-    ay = ref_cycle.lateral_accel_mps2
-    motion = prepare_trace(prep.problem, prep.name, ref_cycle.time_s, v, ref_cycle.grade(),
-                           ay if ay is not None and np.size(ay) == np.size(v) else None, prep.settings, prep.mu,
-                           backend=prep.backend, model=prep.model)
-    trace, sums = evaluate(motion, strategy)
-    trace.reference_speed_mps = ref_cycle.speed_mps
-    return trace, sums
+    return evaluate_driven(prep, strategy, actuated_trace(prep, strategy, cycle, actuators))
 
 
 __all__ = ["actuated_trace", "run"]

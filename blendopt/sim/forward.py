@@ -174,7 +174,12 @@ def forward_trace(prep: Prepared, strategy, cycle, on_stop=None) -> ForwardPass:
 def run(prep: Prepared, strategy, cycle, on_stop=None) -> tuple:
     """Forward mode: (the trace, its KPI sums) of the motion the driver makes (:func:`forward_trace`), evaluated
     as a backward run; the trace's ``reference_speed_mps`` is the cycle's."""
-    fp = forward_trace(prep, strategy, cycle, on_stop)
+    return evaluate_driven(prep, strategy, forward_trace(prep, strategy, cycle, on_stop))
+
+
+def evaluate_driven(prep: Prepared, strategy, fp: ForwardPass) -> tuple:
+    """(the trace, its KPI sums) of a driven motion ``fp`` evaluated as a backward run along the speed it made;
+    the trace's ``reference_speed_mps`` is the cycle's (used by this module's and the actuated forward pass)."""
     ref_cycle, v = fp.reference, fp.speed_mps
     ay = ref_cycle.lateral_accel_mps2
     motion = prepare_trace(prep.problem, prep.name, ref_cycle.time_s, v, ref_cycle.grade(),
