@@ -24,6 +24,14 @@ THREADS_ONE = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THR
                "NUMBA_NUM_THREADS": "1"}
 BUILTIN_CYCLES = ("wltc3b", "nedc", "us06", "decel_test", "fsae_endurance")
 MALLOC_TRIM = "MALLOC_TRIM_THRESHOLD_"
+# Dask's housekeeping on the local cluster, at rates that suit tasks of seconds: the event-loop tick monitor
+# (20 ms by default, in the scheduler, each nanny and worker), the system monitor (500 ms, for a dashboard
+# nobody opens), the nanny's memory check (100 ms) and work stealing (the scheduler queues tasks and hands
+# one to each free thread; nothing to steal). Measured on an idle one-worker cluster: 0.066 CPU-seconds a
+# second with Dask's defaults, 0.011 with these (bench_sweep's client and worker CPU).
+QUIET = {"distributed.admin.tick.interval": "1s", "distributed.admin.system-monitor.interval": "5s",
+         "distributed.worker.memory.monitor-interval": "1s", "distributed.scheduler.work-stealing": False,
+         "distributed.worker.profile.enabled": False}
 
 
 def _need_dask():
@@ -42,7 +50,9 @@ def local_cluster(workers: int):
     listens on a free port of 127.0.0.1 (the scheduler always starts one; never on every interface). Dask's
     ``MALLOC_TRIM_THRESHOLD_=65536`` is not set: with it glibc hands every freed block back to the system and
     the designer's numpy temporaries fault their pages in again (measured: system time equal to user time,
-    80 million page faults in 17 tasks, 2-3x the CPU time of the same work in a plain process).
+    80 million page faults in 17 tasks, 2-3x the CPU time of the same work in a plain process). Dask's
+    periodic housekeeping runs at the rates of :data:`QUIET` while the cluster lives (the workers get the
+    same configuration from their nannies).
     """
     import logging
 
@@ -52,25 +62,24 @@ def local_cluster(workers: int):
     saved = {k: os.environ.get(k) for k in (*THREADS_ONE, MALLOC_TRIM)}
     os.environ.update(THREADS_ONE)  # the nannies read these at start (they win over Dask's config)
     os.environ.pop(MALLOC_TRIM, None)  # left by an earlier cluster's nannies (they set it in this process)
-    try:
-        pre_spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **THREADS_ONE, MALLOC_TRIM: None}
-        # no statistical profiler in the workers (its thread samples the task's stack every 10 ms, for a
-        # dashboard the local cluster does not start)
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": pre_spawn,
-                              "distributed.worker.profile.enabled": False}):
+    pre_spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **THREADS_ONE, MALLOC_TRIM: None}
+    # (no statistical profiler in the workers either: its thread samples the task's stack every 10 ms, for a
+    # dashboard the local cluster does not start)
+    with dask.config.set({**QUIET, "distributed.nanny.pre-spawn-environ": pre_spawn}):
+        try:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                    dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, env=dict(THREADS_ONE))
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-    try:
-        yield cluster
-    finally:
-        with contextlib.suppress(Exception):
-            cluster.close(timeout=20)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        try:
+            yield cluster
+        finally:
+            with contextlib.suppress(Exception):
+                cluster.close(timeout=20)
 
 
 @contextlib.contextmanager
