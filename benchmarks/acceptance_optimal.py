@@ -1,10 +1,10 @@
 """Acceptance of the optimal tables (issues 10 and 21): each table against its own cycle bound, and the SC19's
 optimal strategy against its heuristics at three driver paces. Prints a text table and one JSON line.
 
-Urban cases: urban_fwd (front-driven), its rear-driven copy (the front drive unit moved to the rear axle,
+Road-cycle cases: urban_fwd (front-driven), its rear-driven copy (the front drive unit moved to the rear axle,
 nothing else changed: ``blendopt.vary(problem, {"powertrain.drive_units[0].axle": "rear"})``), urban_awd and
-the rear-driven bmw_i3,
-each with its series and parallel grid table, on WLTC, NEDC, US06 and UDDS: the energy the table stores as a
+the rear-driven bmw_i3, each with its series and parallel grid table, and the SC19 with its parallel robust
+and grid tables, on WLTC, NEDC, US06 and UDDS: the energy the table stores as a
 share of the bound of the same rules (``blendopt.design.bound.cycle_bound`` with the problem's ``[rules]``),
 the simulator's violation counts (grip, ECE R13H, stability; by the same rules), the table's final
 independent check (points over 1 N among ``check_points`` random off-grid points, every cell and box centre)
@@ -36,7 +36,7 @@ from blendopt.strategies import STRATEGIES, make_strategy, strategy_names
 
 CYCLES = ("wltc3b", "nedc", "us06", "udds")
 URBAN = (("urban_fwd", None), ("urban_fwd_rear", {"powertrain.drive_units[0].axle": "rear"}), ("urban_awd", None),
-         ("bmw_i3", None))
+         ("bmw_i3", None), ("sc19", None))
 DRIVER_FACTORS = (0.65, 0.8, 0.9)
 
 
@@ -50,8 +50,12 @@ def urban_rows(name: str, changes: dict | None) -> list[dict]:
     base = load_problem("urban_fwd" if name == "urban_fwd_rear" else name)
     pb = blendopt.vary(base, changes) if changes else base
     rows = []
-    for arch in ("series", "parallel"):
-        table = cached_table(pb, arch)
+    # the SC19 (a parallel car: FS rules forbid brake-by-wire) with the table its optimal strategy runs, the
+    # robust one, and its grid table
+    cases = [("parallel", "robust"), ("parallel", "grid")] if name == "sc19" else [("series", "grid"),
+                                                                                   ("parallel", "grid")]
+    for arch, kind in cases:
+        table = cached_table(pb, arch, kind)
         check = table.meta["check"]
         strat = make_strategy(f"optimal_{arch}", pb, table=table)
         heur = [h for h in strategy_names(pb) if STRATEGIES[h].architecture == arch]
@@ -59,7 +63,8 @@ def urban_rows(name: str, changes: dict | None) -> list[dict]:
             run = simulate(pb, strat, cyc)
             bound = cycle_bound(pb, cyc, arch)
             best = max(((h, simulate(pb, h, cyc)) for h in heur), key=lambda x: x[1].kpis.regen_energy_kwh)
-            rows.append({"problem": name, "architecture": arch, "cycle": cyc,
+            rows.append({"problem": name if kind == "grid" or name != "sc19" else f"{name} ({kind})",
+                         "architecture": arch, "cycle": cyc,
                          "stored_wh": run.kpis.regen_energy_kwh * 1e3, "bound_wh": bound.recoverable_energy_kwh * 1e3,
                          "share_of_bound_pct": 100.0 * run.kpis.regen_energy_kwh / bound.recoverable_energy_kwh,
                          "violations": _violations(run), "check_points": check["points"],

@@ -88,7 +88,48 @@ def decel_switches(problem, spec) -> tuple[list[float], list[tuple[float, float]
     jumps = [(z_top - SWITCH_GAP_G, z_top)]  # the rule holds below z_top (k < k_hi), not at it
     lo, hi = reg.stability_decel_range_g
     jumps += [(lo - SWITCH_GAP_G, lo), (hi, hi + SWITCH_GAP_G)]
+    # where one axle may no longer take the whole braking (at the crossing it still may): a jump of the optimum
+    # where regen can move to the other axle (drive units on both); on a car driven on one axle the driven
+    # axle's regen only kinks there (min(D, k N)), and the node pair would coarsen the rest of the axis
+    pt = problem.powertrain
+    if pt is not None and {u.axle for u in pt.units} >= {"front", "rear"}:
+        jumps += [(z, z + SWITCH_GAP_G) for z in min_rate_crossings(problem) if 0.0 < z < z_top - SWITCH_GAP_G]
     return kinks, jumps
+
+
+def min_rate_crossings(problem) -> list[float]:
+    """Braking rates [g] where the minimum-rate rule's cap on an axle, k(z) N_i(z) in the regulation's frame
+    (Annex 5 loads, :func:`~blendopt.physics.braking.ece_max_utilisation`), crosses the whole demand z m g.
+
+    Below such a rate that axle may take all the braking, above it not: where concentrating regen on one
+    axle stores the most (two identical axles at low torque, the SC19's in-wheel motors, whose efficiency
+    rises with torque), the optimum jumps there from all on that axle to all on the other (the SC19 at
+    0.094 g: without the node the table interpolated between an all-front and an all-rear node, a split
+    with 12 % less power); on a car with one driven axle it is a kink (its regen becomes the cap), and
+    :func:`decel_switches` puts nodes there only on a car driven on both axles. Found as
+    the sign changes of the difference on 2,000 intervals of (0, the rule's end), each refined by
+    :func:`scipy.optimize.brentq` to 1e-14 g.
+    """
+    from scipy.optimize import brentq
+
+    from blendopt.physics.braking import ece_max_utilisation, regulation_loads_n
+    from blendopt.physics.vehicle import VehicleModel
+
+    reg = problem.regulation
+    if problem.vehicle is None or reg is None:
+        return []
+    model = VehicleModel.from_problem(problem)
+    z_top = reg.min_rate_intercept + reg.min_rate_slope * (reg.min_rate_k_range[1] - reg.min_rate_k_offset)
+    zs = np.linspace(0.0, z_top, 2001)[1:-1]
+    out = []
+    for axle in (0, 1):
+        def room(z, axle=axle):
+            return float(ece_max_utilisation(reg, z) * regulation_loads_n(model, z)[axle] - z * model.weight_n)
+
+        values = np.array([room(z) for z in zs])
+        for i in np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)[0]:
+            out.append(float(brentq(room, zs[i], zs[i + 1], xtol=1e-14)))
+    return sorted(out)
 
 
 def listed_decel_count(problem, spec) -> int:
@@ -249,7 +290,12 @@ def design_axes(problem, spec) -> tuple[Axis, ...]:
 
 def motor_speeds_mps(problem) -> list[tuple[list[float], float]]:
     """Per drive unit, the vehicle speeds [m/s] where its regen envelope kinks (cut-off, fade start,
-    constant-power corner) and its speed limit."""
+    constant-power corner) and its speed limit.
+
+    A cut-off without a fade (fade start = cut-off: the envelope steps from nothing at the cut-off speed to
+    the full torque above it) is a pair, the cut-off and a node :data:`SPEED_LIMIT_GAP` (relative) above it: with
+    the cut-off alone the straight line from its zero to the next listed speed gave regen away over the whole
+    cell (the SC19, 7.0-10 km/h: 0.3 of its NEDC regen's 1.9 Wh gap to the bound)."""
     if problem.powertrain is None:
         return []
     r = problem.powertrain.wheel_radius_m
@@ -258,6 +304,8 @@ def motor_speeds_mps(problem) -> list[tuple[list[float], float]]:
         m = u.motor
         corners = [float(ptm.vehicle_speed_mps(u, rpm, r))
                    for rpm in (m.regen_cutoff_rpm, m.regen_fade_start_rpm, m.regen_base_speed_rpm)]
+        if m.regen_fade_start_rpm <= m.regen_cutoff_rpm and m.regen_cutoff_rpm > 0:
+            corners.append(corners[0] * (1.0 + SPEED_LIMIT_GAP))
         out.append((corners, float(ptm.vehicle_speed_mps(u, m.max_speed_rpm, r))))
     return out
 
@@ -308,8 +356,10 @@ def grid_bound(problem, kind: str = "grid", lateral: bool = False) -> dict[str, 
     """
     d = problem.design
     units = len(problem.powertrain.units) if problem.powertrain is not None else 0
+    # per unit: cut-off, fade start, corner, the fade's inner nodes, the speed limit's pair (a cut-off without a
+    # fade has its pair instead of the fade's nodes)
     out = {"decel_g": ("decel_step_g", int(min(d.decel_max_g / d.decel_step_g, 1e18)) + 3),
-           "speed_kmh": ("speed_kmh", len(d.speed_mps) + units * (2 + FADE_SUBINTERVALS)),
+           "speed_kmh": ("speed_kmh", len(d.speed_mps) + units * (4 + FADE_SUBINTERVALS)),
            "soc": ("soc", len(d.soc) + 2)}
     if kind == "grid":
         out["mu"] = ("mu", len(d.mu))

@@ -307,6 +307,9 @@ def certify_points(problem, red: Reduced) -> Certificate:
                        full(exact & ok, False, bool), feasible, full(binding & ok, False, bool), True)
 
 
+TIE_REL = 1e-9  # stored powers this close (relative) are a tie between two allocations (_frontier_search)
+
+
 def _frontier_search(fr: Frontier, pf: RegenPower | None, pr: RegenPower | None):
     """(best front force, its bus power, exact, bus-power bound) of the piecewise-quadratic frontier search."""
     m = fr.x_lo.size
@@ -322,7 +325,14 @@ def _frontier_search(fr: Frontier, pf: RegenPower | None, pr: RegenPower | None)
         return x * (af + bf * x) + y * (ar + br * y)
 
     piece_best, t = piece_max(bus(x0, y0), bus(xm, ym), bus(x1, y1))
-    k = np.argmax(piece_best, axis=1)
+    # of pieces within TIE_REL of the best, the last (the most front regen): two identical axles (the SC19's
+    # four in-wheel motors) tie exactly between all-front and all-rear at low demand, and the first maximum
+    # went to either side with the rounding, node by node; interpolating between an all-front and an all-rear
+    # node gave a half-and-half split with 12 % less power (SC19 on NEDC). Front, as R13H's stability rule
+    # has it above its range and as the friction split's secondary objective (nearest the ideal) prefers
+    top = piece_best.max(axis=1, keepdims=True)
+    near = piece_best >= top - TIE_REL * np.abs(top)
+    k = near.shape[1] - 1 - np.argmax(near[:, ::-1], axis=1)
     rows = np.arange(m)
     q_best = piece_best[rows, k]
     x_best = x0[rows, k] + t[rows, k] * (x1[rows, k] - x0[rows, k])

@@ -24,7 +24,7 @@ import numpy as np
 
 from blendopt._version import __version__
 from blendopt.design.axes import grid_points
-from blendopt.design.certify import axle_units, certify_points, table_stored_power_w
+from blendopt.design.certify import TIE_REL, axle_units, certify_points, table_stored_power_w
 from blendopt.design.fast import fast_path, friction_split
 from blendopt.design.reduce import (
     DesignSpec,
@@ -131,7 +131,7 @@ class PointPipeline:
         ff, fr, rf, rr = friction_split(red, problem, regen)
         for i, x in stage2.items():  # the NLP's own lexicographic second stage
             ff[i], fr[i] = x[0], x[1]
-        fb_f, fb_r = ideal_fallback_n(problem, red.decel_g, red.speed_mps, spec)
+        fb_f, fb_r = ideal_fallback_n(problem, red.decel_g, red.speed_mps, spec, red.mu)
         ff = np.where(feasible, ff, fb_f)
         fr = np.where(feasible, fr, fb_r)
         rf = np.where(feasible, rf, 0.0)
@@ -191,7 +191,9 @@ def _nlp_points(problem, spec, red: Reduced, cert, regen, status, idx, tightenin
         lam = (sol.lam_x, sol.lam_g) if sol.success else (None, None)
         s_search = float(stored_power_w(problem.battery, red.soc[i], cert.bus_w[i])) if cert.supported else -np.inf
         ok = sol.success and nlp.violation_n(p, sol.x_n) <= 1e-4
-        best_x = sol.x_n if ok and sol.stored_w >= s_search else x0
+        # the search's point unless the NLP stores more beyond a tie (TIE_REL: two allocations that store
+        # the same keep the search's, whose ties go to the front the same way at every node)
+        best_x = sol.x_n if ok and sol.stored_w > s_search + TIE_REL * abs(s_search) else x0
         if best_x is x0:
             kept += 1
         best_s = nlp.evaluate(p, best_x)["stored_w"]
@@ -253,8 +255,8 @@ def table_from_solutions(problem, spec: DesignSpec, axes, sol: PointSolutions, e
     if len(outs) > 4:
         cols += [sol.regen_unit_n[i] for i in range(sol.regen_unit_n.shape[0])]
     values = np.stack(cols, axis=-1).reshape(*shape, len(outs))
-    z, v, _, _ = grid_points(axes, spec)
-    fb_f, fb_r = ideal_fallback_n(problem, z, v, spec)
+    z, v, _, mu = grid_points(axes, spec)
+    fb_f, fb_r = ideal_fallback_n(problem, z, v, spec, mu)
     fb_cols = [np.zeros_like(fb_f), np.zeros_like(fb_f), fb_f, fb_r] + [np.zeros_like(fb_f)] * (len(outs) - 4)
     fallback = np.stack(fb_cols, axis=-1).reshape(*shape, len(outs))
     d = problem.design

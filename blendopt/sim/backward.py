@@ -144,9 +144,14 @@ def battery_pass(prep: Prepared, resplit: _Resplit, inputs: BatteryInputs, state
     Where the charge limit at the SoC scales the regen capacity the recursion stops, the strategy is
     re-split at that interval and the pass resumes there: one at a time for the first ``singles`` such
     intervals (a start just below the taper), then every later braking interval re-split at the SoC before
-    it, iterated to a fixed point (:func:`fixed_point`). Returns whether it came to the fixed point.
+    it, iterated to a fixed point (:func:`fixed_point`). A strategy whose split reads the SoC
+    (:attr:`~blendopt.strategies.base.Strategy.soc_dependent`) goes to the fixed point from the first interval:
+    its first split, at the start SoC, holds nowhere else. Returns whether it came to the fixed point.
     """
     idx = prep.motion.braking
+    if resplit.strategy.soc_dependent:
+        fixed_point(prep, resplit, inputs, state, 0, soc0)
+        return True
     has_cap = inputs.has_cap
     pos = None
     k, s0 = 0, soc0
@@ -195,6 +200,8 @@ def battery_inputs(prep: Prepared, strategy, forces, motor_cap, p_cap0) -> tuple
     if prep.pack is not None and isinstance(cap, RegenLimits) and cap.battery is not None:
         p_cap[idx] = p_cap0  # a capacity the battery may scale
         has_cap[idx] = True
+    if prep.pack is not None and strategy.soc_dependent:
+        has_cap[idx] = True  # a split that reads the SoC: every braking interval re-split at the SoC before it
     return p_regen, BatteryInputs(m.dt_s, m.traction_power_w + float(prep.settings.auxiliary_power_w), p_regen,
                                   p_cap, has_cap)
 

@@ -121,7 +121,7 @@ class _Settler:
         n = chunk.intervals
         state = BatteryState(np.empty(n + 1), np.empty(n), np.zeros(n, dtype=bool), np.empty(n), np.empty(n))
         resplit = _Resplit(chunk, strategy, motor_cap, forces, grip, unmet, p_regen, corner)
-        if self.fixed:  # past the single re-splits: every braking interval at the SoC before it (as evaluate)
+        if self.fixed or strategy.soc_dependent:  # every braking interval at the SoC before it (as evaluate)
             if inputs.has_cap.any():
                 fixed_point(chunk, resplit, inputs, state, 0, self.soc)
             else:

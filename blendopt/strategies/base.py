@@ -241,7 +241,7 @@ class Strategy(ABC):
 
     What the simulator, the study and the figures read of a strategy is declared here, with its default:
     :attr:`name`, :attr:`architecture`, :attr:`description`, :attr:`pedal_compensation`,
-    :attr:`corner_aware`, :attr:`stability_range_g` and :attr:`split_loop` (the catalogue's side, its label,
+    :attr:`corner_aware`, :attr:`soc_dependent`, :attr:`stability_range_g` and :attr:`split_loop` (the catalogue's side, its label,
     colour, parameters and bound, is its :mod:`~blendopt.strategies.registry` entry).
     """
 
@@ -256,6 +256,10 @@ class Strategy(ABC):
     # falls back to its numpy ``_split`` unless it names its own; its parameters: :meth:`split_numbers`
     split_loop: ClassVar[str | None] = None
     corner_aware: bool = False  # :meth:`split_force` takes ``lateral_mps2`` (the friction ellipse) into account
+    # the split reads the SoC itself (a table with a SoC axis), not only through the regen capacity the battery
+    # scales: the simulator then splits every braking interval at the SoC before it (else at the start SoC, and
+    # again at its own SoC only where the charge limit scales the capacity)
+    soc_dependent: bool = False
     stability_range_g: tuple[float, float] | None = None  # braking rates [g] where its stability flag counts
 
     def __init__(
@@ -277,7 +281,7 @@ class Strategy(ABC):
         """The class's declared properties (what :func:`blendopt.strategies.registry.describe` lists)."""
         own = cls.__dict__.get("split_loop")
         return {"architecture": getattr(cls, "architecture", None), "pedal_compensation": cls.pedal_compensation,
-                "corner_aware": cls.corner_aware, "stability_range_g": cls.stability_range_g, "split_loop": own,
+                "corner_aware": cls.corner_aware, "soc_dependent": cls.soc_dependent, "stability_range_g": cls.stability_range_g, "split_loop": own,
                 "description": cls.description}
 
     def split(self, decel_g, speed_mps=0.0, soc=0.5, mu=1.0, grade_rad=0.0) -> BrakeSplit:

@@ -280,6 +280,7 @@ class OptimalTable(Strategy):
         # a table with a lateral-acceleration axis designs the friction ellipse in: the simulator gives it the
         # lap's lateral acceleration (corner_aware), which it reads as that axis
         self.corner_aware = "lateral_g" in table.axis_names
+        self.soc_dependent = "soc" in table.axis_names  # (the simulator splits at the SoC of each interval)
         self.stability_rule = str(table.meta.get("design", {}).get("stability_margin", "every"))
         # the simulator counts the stability rule where the table's design applies it
         reg = regulation if regulation is not None else getattr(self, "regulation", None)

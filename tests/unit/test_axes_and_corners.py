@@ -114,3 +114,115 @@ def test_speed_limit_inside_the_axis_is_a_node_pair():
     for v in (v_max_kmh * (1.0 - SPEED_LIMIT_GAP), v_max_kmh):
         assert np.min(np.abs(speeds - v)) < 1e-9 * v_max_kmh, v
     assert speeds[-1] == pytest.approx(pb.design.speed_mps[-1] * 3.6)  # the listed end stays
+
+
+def _crossing_by_hand(k0, c0, c1, klo, share, sign, h_over_l):
+    """z with z = k(z) (share + sign z h/l), k(z) = klo up to c0 + c1 (klo - k0), then k0 + (z - c0)/c1:
+    the first piece linear in z, the second a quadratic (smaller positive root past the kink)."""
+    z_kink = c0 + c1 * (klo - k0)
+    z = klo * share / (1.0 - sign * klo * h_over_l)
+    if z <= z_kink:
+        return z
+    alpha = k0 - c0 / c1  # k(z) = alpha + z/c1: z = (alpha + z/c1)(share + sign z h/l)
+    a, b, c = sign * h_over_l / c1, alpha * sign * h_over_l + share / c1 - 1.0, alpha * share
+    roots = sorted(r.real for r in np.roots([a, b, c]) if abs(r.imag) < 1e-12 and r.real > z_kink)
+    return roots[0]
+
+
+@pytest.mark.parametrize("name", ["urban_fwd", "urban_awd", "sc19"])
+def test_min_rate_crossings_are_node_pairs_by_hand(name):
+    """Where an axle's minimum-rate cap k(z) N_i(z) (Annex 5 loads N1 = P (b + z h)/l, N2 = P (a - z h)/l)
+    equals the whole demand z P: front z = k (b/l) / (1 - k h/l), rear z = k (a/l) / (1 + k h/l) with k = 0.2
+    below the rule's kink at 0.1 g, and the quadratic of k(z) = 0.2 + (z - 0.1)/0.85 above it (by hand, from
+    the model's geometry). On a car driven on both axles each is a node with one SWITCH_GAP_G above it on the
+    braking-rate axis (the SC19's optimum jumps there from all-front to all-rear regen); on the front-driven
+    car neither (the front regen only kinks there)."""
+    from blendopt.design.axes import min_rate_crossings
+    from blendopt.physics.vehicle import VehicleModel
+
+    pb = load_problem(name)
+    m = VehicleModel.from_problem(pb)
+    reg = pb.regulation
+    args = (reg.min_rate_k_offset, reg.min_rate_intercept, reg.min_rate_slope, reg.min_rate_k_range[0])
+    front = _crossing_by_hand(*args, m.b_m / m.l_m, +1.0, m.h_m / m.l_m)
+    rear = _crossing_by_hand(*args, m.a_m / m.l_m, -1.0, m.h_m / m.l_m)
+    assert min_rate_crossings(pb) == pytest.approx(sorted([front, rear]), abs=1e-12)
+    kind = "robust" if name == "sc19" else "grid"
+    z = design_axes(pb, DesignSpec.from_problem(pb, "parallel", kind))[0].values
+    both_axles = name != "urban_fwd"  # a node pair only where regen can move to the other axle
+    for zc in (front, rear):
+        for node in (zc, zc + SWITCH_GAP_G):
+            assert (np.min(np.abs(z - node)) < 1e-11) == both_axles, (zc, node)
+    if name == "sc19":
+        assert front == pytest.approx(0.0937, abs=5e-4)
+
+
+def test_cutoff_without_fade_is_a_node_pair():
+    """The SC19's motors stop regenerating at 1142.8 rpm with no fade (a step of the envelope): v_c = 1142.8 x
+    2 pi / 60 / 14.5 x r = 7.0 km/h by hand; the speed axis holds v_c (no regen) and v_c (1 + 1e-6) (all of it),
+    so no cell spans the step."""
+    from blendopt.design.axes import SPEED_LIMIT_GAP
+
+    pb = load_problem("sc19")
+    u = pb.powertrain.units[0]
+    v_c = u.motor.regen_cutoff_rpm * 2.0 * math.pi / 60.0 / u.gear_ratio * pb.powertrain.wheel_radius_m * 3.6
+    assert v_c == pytest.approx(7.0, abs=0.01)
+    speeds = design_axes(pb, DesignSpec.from_problem(pb, "parallel", "robust"))[1].values
+    for v in (v_c, v_c * (1.0 + SPEED_LIMIT_GAP)):
+        assert np.min(np.abs(speeds - v)) < 1e-9, v
+
+
+def test_identical_axles_keep_one_allocation_below_the_crossing(sc19_table):
+    """Below the front crossing (0.0937 g) the SC19's four identical motors store the most with all regen on one
+    axle (the map's efficiency rises with torque there: at 157 N and 24 km/h all on one axle gives 849 W, half
+    and half 745 W), and the two axles tie. Every node there with regen puts it all on one axle, the same axle
+    at every node: never an all-rear node beside an all-front one (their straight line is the half-and-half
+    split; before the tie rule and the crossing's node pair the table alternated, 90 % of the bound on NEDC)."""
+    from blendopt.design.axes import min_rate_crossings
+
+    pb, table = sc19_table
+    z = table.axes[0].values
+    low = (z > 0) & (z <= min_rate_crossings(pb)[0] + 1e-12)
+    f, r = table.values[low, ..., 0], table.values[low, ..., 1]
+    some = (f + r) > 1.0
+    assert some.any()
+    front_only = f[some] >= (1 - 1e-6) * (f[some] + r[some])
+    rear_only = r[some] >= (1 - 1e-6) * (f[some] + r[some])
+    assert front_only.all() or rear_only.all(), (int(front_only.sum()), int(rear_only.sum()), int(some.sum()))
+
+
+@pytest.fixture(scope="module")
+def sc19_full_table():
+    from blendopt.design.grid import design_table
+
+    pb = load_problem("sc19")
+    return pb, design_table(pb, "parallel", "robust")
+
+
+def test_simulator_splits_a_soc_table_at_the_soc_of_each_interval(sc19_full_table):
+    """A table reads the SoC itself: the SC19 starts NEDC full (SoC 1.0, where the table stores nothing), so a
+    split made once at the start SoC and redone only where the charge limit scales the motors' capacity kept
+    zero regen at intervals the battery could take (NEDC: 17.13 Wh where the split at each interval's own SoC
+    gives 17.41). Every braking interval's regen is the strategy's split at the SoC before that interval (the
+    motors' capacity at its speed, scaled to the charge limit there as the simulator's battery pass does)."""
+    from blendopt.physics import battery as bat
+    from blendopt.sim.simulate import simulate
+    from blendopt.strategies import make_strategy
+
+    pb, table = sc19_full_table
+    s = make_strategy("optimal", pb, table=table)
+    assert s.soc_dependent
+    assert pb.simulation.initial_soc == 1.0
+    df = simulate(pb, s, "nedc").trace.to_dataframe()
+    soc_before = df["soc"].to_numpy()
+    regen = (df["regen_front_n"] + df["regen_rear_n"]).to_numpy()
+    brake = (df["regen_front_n"] + df["regen_rear_n"] + df["friction_front_n"] + df["friction_rear_n"]).to_numpy()
+    k = np.nonzero(brake > 1.0)[0]
+    assert (regen[k] > 1.0).sum() > 50 and soc_before[k].max() < 1.0 - 1e-4
+    v = df["v_mid_mps"].to_numpy()[k]
+    cap = s.capacity.scale_to_battery(*s.capacity.motor_limits_n(v), v,
+                                      np.minimum(bat.max_charge_power_w(pb.battery, soc_before[k]), np.inf))
+    expect = s.split_force(brake[k], v, soc_before[k], pb.simulation.road_grip, df["grade_rad"].to_numpy()[k],
+                           capacity=cap)
+    np.testing.assert_allclose(df["regen_front_n"].to_numpy()[k], expect.regen_front_n, atol=1e-6)
+    np.testing.assert_allclose(df["regen_rear_n"].to_numpy()[k], expect.regen_rear_n, atol=1e-6)

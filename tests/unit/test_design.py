@@ -266,7 +266,13 @@ def test_stability_margin_every_never_brakes_the_rear_beyond_its_ideal_share(tmp
     res = {}
     for margin in ("regulation", "every"):
         spec = DesignSpec.from_problem(pb, "series", stability_margin=margin)
-        z, v, s, mu = grid_points(design_axes(pb, spec), spec)
+        # the design's speed, SoC and grip nodes at braking rates every 0.05 g (fixed here: whether a table's
+        # own nodes fall where the rear motor pays is beside the point)
+        axes = design_axes(pb, spec)
+        rates = np.round(np.arange(0.0, pb.design.decel_max_g + 1e-9, 0.05), 12)
+        grids = np.meshgrid(rates, *(a.values for a in axes[1:]), indexing="ij")
+        z, v_kmh, s, mu = (g.ravel() for g in grids)
+        v = v_kmh / 3.6
         sol = solve_points(pb, spec, z, v, s, mu)
         rf, rr, ff, fr = sol.forces_n
         f = sol.feasible
