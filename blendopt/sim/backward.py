@@ -179,6 +179,9 @@ def fixed_point(prep: Prepared, resplit: _Resplit, inputs: BatteryInputs, state:
     idx = prep.motion.braking
     j = np.nonzero(inputs.has_cap[idx] & (idx >= k))[0]
     inputs.has_cap[idx[j]] = False
+    if j.size == 0:  # nothing to re-split (a drive without braking): the recursion alone
+        prep.loops.battery_recursion(k, s0, inputs, prep.pack, state)
+        return
     previous = None
     for _ in range(FIXED_POINT_PASSES):
         prep.loops.battery_recursion(k, s0, inputs, prep.pack, state)

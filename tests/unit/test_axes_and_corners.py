@@ -226,3 +226,23 @@ def test_simulator_splits_a_soc_table_at_the_soc_of_each_interval(sc19_full_tabl
                            capacity=cap)
     np.testing.assert_allclose(df["regen_front_n"].to_numpy()[k], expect.regen_front_n, atol=1e-6)
     np.testing.assert_allclose(df["regen_rear_n"].to_numpy()[k], expect.regen_rear_n, atol=1e-6)
+
+
+def test_a_soc_table_on_a_drive_without_braking(sc19_full_table):
+    """A drive that never brakes (40 s from rest at 0.5 m/s^2, to 72 km/h): nothing to split, the battery only
+    discharges (the SoC-reading table's pass crashed on the empty set of braking intervals, found on an i3 trip).
+    The SoC falls at least by the wheel energy over Q V_max (the pack's charge at its ceiling voltage: the
+    terminal voltage of a discharging pack is below it, and the drive's losses only add), by hand."""
+    from blendopt.cycles import Cycle
+    from blendopt.sim.simulate import simulate
+    from blendopt.strategies import make_strategy
+
+    pb, table = sc19_full_table
+    s = make_strategy("optimal", pb, table=table)
+    t = np.arange(0.0, 41.0)
+    k = simulate(pb, s, Cycle(name="pull", time_s=t, speed_mps=0.5 * t, source="test")).kpis
+    assert k.regen_energy_kwh == 0.0 and k.braking_energy_kwh == 0.0
+    b = pb.battery
+    drop = k.traction_energy_kwh * 3.6e6 / (b.capacity_as * b.cells_series * b.cell_max_voltage_v)
+    assert drop > 1e-3
+    assert k.soc_start - k.soc_end >= drop
