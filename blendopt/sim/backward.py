@@ -126,7 +126,10 @@ class _Resplit:
         # the charge limit, and within the step the room to the window's top (battery_recursion's)
         p_ch = np.minimum(bat.max_charge_power_w(battery, s),
                           window_charge_power_w(battery, s, prep.motion.dt_s[prep.motion.braking[j]]))
-        scaled = cap.scale_to_battery(self.motor_cap[0][j], self.motor_cap[1][j], vb, p_ch)
+        if isinstance(cap, RegenLimits) and cap.battery is not None:
+            scaled = cap.scale_to_battery(self.motor_cap[0][j], self.motor_cap[1][j], vb, p_ch)
+        else:  # a SoC-reading strategy with a capacity the battery does not scale: its own, at the new SoC
+            scaled = (self.motor_cap[0][j], self.motor_cap[1][j])
         extra = {"lateral_mps2": self.corner["lateral_mps2"][j]} if self.corner else {}
         sp = self.strategy.split_force(pts.demand_n[j], vb, s, prep.mu, pts.grade_rad[j], capacity=scaled, **extra)
         for row, new in enumerate((sp.friction_front_n, sp.friction_rear_n, sp.regen_front_n, sp.regen_rear_n)):
