@@ -327,7 +327,7 @@ def grip_edge_tightening(problem, spec: DesignSpec, axes, margin_n: float = RULE
         fallback = phi * red.demand_n
     else:
         ref = np.clip(red.f1_target_n, lo, hi)
-        fallback = ideal_fallback_n(problem, z, v, spec, red.mu)[0]
+        fallback = ideal_fallback_n(problem, z, v, spec)[0]
     up, down = edge_bands(problem, spec, axes, infeasible, np.where(infeasible, fallback, ref))
     width = np.maximum(hi - lo, 0.0)
     m = np.minimum(margin_n, 0.5 * width)

@@ -165,7 +165,9 @@ def check_table(problem, table: LookupTable, points: int = 100_000, seed: int = 
 
     Infeasible cells (and points whose box touches one) are where the
     fallback applies; they are checked like every other point. Points whose
-    demand is above grip are not counted (no split is safe there). For a
+    demand is above grip are not counted (no split is safe there), nor standstill
+    points where no split keeps both axles within grip for the standing and the
+    rolling car alike. For a
     parallel table, grip is counted as the excess over what friction on the
     K_b line alone (no regen) would give at the point: the hydraulic system
     over-brakes the front near grip by design, and ABS, not the table, handles it.
@@ -218,5 +220,16 @@ def check_table(problem, table: LookupTable, points: int = 100_000, seed: int = 
     room = (np.sqrt(np.maximum((mu * fz1) ** 2 - (fy * model.b_m / model.l_m) ** 2, 0.0))
             + np.sqrt(np.maximum((mu * fz2) ** 2 - (fy * model.a_m / model.l_m) ** 2, 0.0)))
     beyond = demand > room * (1 - 1e-9)
+    # a standstill point stands for the rolling car as well (the table is reached there only by moving cars; the
+    # designer holds both): where no split keeps both axles within grip for both the standing car and the car
+    # rolling at 0+ (its rolling resistance adds some 0.01 g of load transfer), just below the grip limit, no
+    # split is safe either (the fallback's excess was up to 7.4 N over the standing car's front grip there)
+    standing = (v <= 0.0) & (np.abs(lat) == 0.0)
+    if np.any(standing):
+        roll = model.road_load_n(np.full(z.size, 1e-9))
+        r1, r2 = model.axle_loads_n((demand + roll) / model.mass_kg, np.zeros(z.size))
+        lo = np.maximum(demand - mu * fz2, demand - mu * r2)
+        hi = np.minimum(mu * fz1, mu * r1)
+        beyond |= standing & (lo > hi + 1e-9 * np.maximum(demand, 1.0))
     amount[:, beyond] = 0.0
     return CheckResult(amount, z, v, s, mu, lat)

@@ -131,7 +131,7 @@ class PointPipeline:
         ff, fr, rf, rr = friction_split(red, problem, regen)
         for i, x in stage2.items():  # the NLP's own lexicographic second stage
             ff[i], fr[i] = x[0], x[1]
-        fb_f, fb_r = ideal_fallback_n(problem, red.decel_g, red.speed_mps, spec, red.mu)
+        fb_f, fb_r = ideal_fallback_n(problem, red.decel_g, red.speed_mps, spec)
         ff = np.where(feasible, ff, fb_f)
         fr = np.where(feasible, fr, fb_r)
         rf = np.where(feasible, rf, 0.0)
@@ -255,8 +255,8 @@ def table_from_solutions(problem, spec: DesignSpec, axes, sol: PointSolutions, e
     if len(outs) > 4:
         cols += [sol.regen_unit_n[i] for i in range(sol.regen_unit_n.shape[0])]
     values = np.stack(cols, axis=-1).reshape(*shape, len(outs))
-    z, v, _, mu = grid_points(axes, spec)
-    fb_f, fb_r = ideal_fallback_n(problem, z, v, spec, mu)
+    z, v, _, _ = grid_points(axes, spec)
+    fb_f, fb_r = ideal_fallback_n(problem, z, v, spec)
     fb_cols = [np.zeros_like(fb_f), np.zeros_like(fb_f), fb_f, fb_r] + [np.zeros_like(fb_f)] * (len(outs) - 4)
     fallback = np.stack(fb_cols, axis=-1).reshape(*shape, len(outs))
     d = problem.design

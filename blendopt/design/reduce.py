@@ -421,7 +421,7 @@ def reduce_points(problem, spec: DesignSpec, decel_g, speed_mps, soc, mu,
                    front_share=problem.brakes.front_share, architecture=spec.architecture)
 
 
-def ideal_fallback_n(problem, decel_g, speed_mps, spec: DesignSpec | None = None, mu=None):
+def ideal_fallback_n(problem, decel_g, speed_mps, spec: DesignSpec | None = None):
     """The safe fallback at points: no regen, friction on the ideal split (front, rear) [N].
 
     The ideal split at the vehicle's deceleration with the road loads (the real
@@ -429,26 +429,14 @@ def ideal_fallback_n(problem, decel_g, speed_mps, spec: DesignSpec | None = None
     (the limit as the speed falls to zero: the table is interpolated toward it
     only by moving cars). ``decel_g`` [g] is the table's deceleration input of
     ``spec`` (:func:`point_demand`; without a spec the demanded deceleration on
-    a flat road), ``speed_mps`` [m/s]. With the grip ``mu`` [-], a standstill
-    point's front force is also brought inside the standing car's grip window
-    [D - mu F_z2, mu F_z1] where that window is not empty: just below the grip
-    limit the rolling car's extra load transfer (its rolling resistance, some
-    0.01 g) put the front up to 7.4 N over the standing car's grip (urban_fwd,
-    0.2997 g on mu 0.3), where the rolling car's demand is above grip anyway.
+    a flat road), ``speed_mps`` [m/s].
     """
     model = VehicleModel.from_problem(problem)
     z, v = (np.asarray(a, dtype=float).ravel() for a in np.broadcast_arrays(decel_g, speed_mps))
     spec = spec if spec is not None else DesignSpec(architecture="series")
     demand, _, z_v, _ = point_demand(problem, spec, z, v, model)
-    standing = v <= 0.0
-    fz_standing = model.axle_loads_n(z_v * model.g, v) if mu is not None and np.any(standing) else None
-    if spec.decel_axis == "brake_rate" and np.any(standing):
-        z_v = np.where(standing, (demand + model.road_load_n(np.full(z.size, 1e-9))) / (model.mass_kg * model.g), z_v)
+    if spec.decel_axis == "brake_rate" and np.any(v <= 0.0):
+        z_v = np.where(v <= 0.0, (demand + model.road_load_n(np.full(z.size, 1e-9))) / (model.mass_kg * model.g), z_v)
     fz1, fz2 = model.axle_loads_n(z_v * model.g, v)
     front = demand * fz1 / (fz1 + fz2)
-    if fz_standing is not None:
-        m = np.broadcast_to(np.asarray(mu, dtype=float).ravel(), z.shape)
-        lo, hi = demand - m * fz_standing[1], m * fz_standing[0]
-        inside = standing & (lo <= hi)
-        front = np.where(inside, np.clip(front, lo, hi), front)
     return front, demand - front
