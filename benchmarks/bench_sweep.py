@@ -73,8 +73,9 @@ def serial_loop(spec) -> tuple[dict, float, float]:
                 out[(v.index, arch, cycle.name)] = {
                     "regen_energy_kwh": k.regen_energy_kwh, "braking_efficiency_pct": k.braking_efficiency_pct,
                     "brake_work_efficiency_pct": k.brake_work_efficiency_pct,
-                    "bound_energy_kwh": b[arch],
-                    "bound_no_fade_cap_kwh": b.get("series_no_cap", math.nan) if arch == "series" else math.nan,
+                    # (a problem that lifts the series cap has one series bound, the no-cap one)
+                    "bound_energy_kwh": b.get(arch, b.get("series_no_cap")),
+                    "bound_no_fade_cap_kwh": b.get("series_no_cap", math.nan),
                     "table_digest": table.digest()}
     return out, time.perf_counter() - t0, time.process_time() - c0
 

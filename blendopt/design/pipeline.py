@@ -193,7 +193,9 @@ def _nlp_points(problem, spec, red: Reduced, cert, regen, status, idx, tightenin
         ok = sol.success and nlp.violation_n(p, sol.x_n) <= 1e-4
         # the search's point unless the NLP stores more beyond a tie (TIE_REL: two allocations that store
         # the same keep the search's, whose ties go to the front the same way at every node)
-        best_x = sol.x_n if ok and sol.stored_w > s_search + TIE_REL * abs(s_search) else x0
+        # (no search where the certificate does not support the car: s_search is -inf, the NLP's point is taken)
+        beyond_tie = s_search + TIE_REL * abs(s_search) if np.isfinite(s_search) else s_search
+        best_x = sol.x_n if ok and sol.stored_w > beyond_tie else x0
         if best_x is x0:
             kept += 1
         best_s = nlp.evaluate(p, best_x)["stored_w"]
