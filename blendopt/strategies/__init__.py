@@ -19,7 +19,7 @@ from blendopt.strategies import registry
 VIEWS = ("limits", "design")
 # names this package hands on, imported on first use (reading the registry stays cheap: the CLI's parser)
 _LAZY = MappingProxyType({"BrakeSplit": "base", "OperatingPoint": "base", "Strategy": "base", "enforce_grip": "base",
-                          "unlimited_capacity": "base", "OptimalInWheel": "optimal", "OptimalTable": "optimal"})
+                          "unlimited_capacity": "base", "OptimalInWheel": "inwheel", "OptimalTable": "optimal"})
 
 
 def __getattr__(name: str):

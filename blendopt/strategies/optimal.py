@@ -10,6 +10,13 @@ exactly, front/rear as the table's friction splits it (series) or on the K_b
 line (parallel). Between cells the table is checked by
 :mod:`blendopt.design.check`; a regen force the table gives above the demand
 (interpolation of a demand that is concave in speed) is scaled down to it.
+With the car's real capacity (:class:`~blendopt.physics.limits.RegenLimits`:
+the motors' envelope and the battery's charge power at the interval's SoC),
+regen above it goes back to friction, and friction the table leaves where
+the motors and the battery could take it (linear interpolation across a bend
+of the optimum between nodes) becomes regen on the same axle
+(:meth:`OptimalTable._top_up`): each axle's total force, which the rules act
+on, is always the table's.
 
 On a grade the brake force demand differs from the flat-road one at the same
 deceleration; the table is queried at the flat-road deceleration of equal
@@ -36,7 +43,6 @@ import numpy as np
 
 from blendopt.errors import BlendoptError
 from blendopt.lut import LookupTable
-from blendopt.physics.braking import ece_max_utilisation, ellipse_room_n, regulation_loads_n
 from blendopt.physics.limits import RegenLimits
 from blendopt.strategies.base import BrakeSplit, OperatingPoint, Strategy, enforce_grip
 from blendopt.units import KMH_PER_MPS
@@ -345,9 +351,63 @@ class OptimalTable(Strategy):
                 # any other capacities (a derated or disabled axle) are per-axle limits
                 prop = _same_factor(cap_f, m_f, cap_r, m_r)
                 ff, fr, rf, rr = (np.where(prop, j, q) for j, q in zip(joint, per_axle, strict=True))
+                # the room the battery and the motors leave: a joint DC budget (prop) or each axle's capacity
+                lim_f, lim_r = np.where(prop, m_f, np.minimum(cap_f, m_f)), np.where(prop, m_r, np.minimum(cap_r, m_r))
+                p_max = np.where(prop, -self.capacity.dc_power_w(np.minimum(cap_f, m_f), np.minimum(cap_r, m_r),
+                                                                 np.broadcast_to(point.speed_mps, rf.shape)), np.inf)
+                ff, fr, rf, rr = self._top_up(point.speed_mps, ff, fr, rf, rr, lim_f, lim_r, p_max)
             else:
                 ff, fr, rf, rr = per_axle
         return BrakeSplit(ff, fr, rf, rr)
+
+    def _top_up(self, v, ff, fr, rf, rr, lim_f, lim_r, p_max, iterations: int = 50):
+        """Friction the table leaves where the motors and the battery could take it, turned into regen [N].
+
+        A table interpolates linearly between its nodes; where the optimum bends between them (regen limited
+        by the demand at one speed node and by the battery's charge power or the motors at the next: a
+        hyperbola F v = P in the (deceleration, speed) plane that no tensor grid follows; a charge limit
+        between two SoC nodes) the interpolated regen falls short of what the car could store, and the
+        friction makes up the rest. At run time the capacity is known exactly, so that friction becomes
+        regen on the same axle: each axle's total force, and with it grip, ECE R13H, the stability rule and
+        the friction ellipse, stays the table's (parallel: both axles' friction falls along the K_b line, so
+        both axles need regen room; series: each axle on its own). The move is the largest (one factor on
+        both axles' room) that keeps each axle's regen within ``lim_f``/``lim_r`` [N], the total within the
+        table's fade cap and the DC power within ``p_max`` [W] (bisection on the rising DC power), and it is
+        kept only where it stores more. Returns (friction front, rear, regen front, rear) [N].
+        """
+        v = np.broadcast_to(np.asarray(v, float), rf.shape)
+        head_f, head_r = np.maximum(lim_f - rf, 0.0), np.maximum(lim_r - rr, 0.0)
+        if self.architecture == "parallel":
+            phi = self.brakes.front_share
+            big = np.inf
+            d = np.minimum(ff + fr, np.minimum(head_f / phi if phi > 0 else big,
+                                               head_r / (1.0 - phi) if phi < 1 else big))
+            a_f, a_r = phi * d, (1.0 - phi) * d
+        else:
+            a_f, a_r = np.minimum(ff, head_f), np.minimum(fr, head_r)
+        fade = self.table.meta.get("design", {}).get("fade_cap_n")
+        if fade is not None:
+            room = np.maximum(float(fade) - rf - rr, 0.0)
+            k = np.where(a_f + a_r > room, room / np.where(a_f + a_r > 0, a_f + a_r, 1.0), 1.0)
+            a_f, a_r = a_f * k, a_r * k
+        todo = (a_f + a_r) > 1e-6
+        if not np.any(todo):
+            return ff, fr, rf, rr
+        t = np.zeros(rf.shape)
+        i = np.nonzero(todo)
+        vi, rfi, rri, afi, ari, pmi = v[i], rf[i], rr[i], a_f[i], a_r[i], p_max[i]
+        stored0 = -self.capacity.dc_power_w(rfi, rri, vi)
+        full = -self.capacity.dc_power_w(rfi + afi, rri + ari, vi) <= pmi
+        lo, hi = np.where(full, 1.0, 0.0), np.ones(vi.shape)
+        bis = ~full
+        if np.any(bis):
+            for _ in range(iterations):  # the largest move whose DC power fits the budget
+                mid = 0.5 * (lo + hi)
+                fits = -self.capacity.dc_power_w(rfi + mid * afi, rri + mid * ari, vi) <= pmi
+                lo, hi = np.where(bis & fits, mid, lo), np.where(bis & ~fits, mid, hi)
+        stored = -self.capacity.dc_power_w(rfi + lo * afi, rri + lo * ari, vi)
+        t[i] = np.where(stored > stored0, lo, 0.0)
+        return ff - t * a_f, fr - t * a_r, rf + t * a_f, rr + t * a_r
 
     def _to_friction(self, ff, fr, x_f, x_r):
         """Friction taking back regen given up on each axle [N]: parallel on the K_b line, series on its own axle."""
@@ -435,165 +495,3 @@ class OptimalParallel(OptimalTable):
     name = "optimal_parallel"
     architecture = "parallel"
     description = "certified optimal table, parallel (friction on the K_b line)"
-
-
-
-CORNER_PASSES = 8  # alternating front/rear regen cuts; each pass sheds what the other axle's last cut added
-
-
-def rule_band_n(model, regulation, table_meta: dict, demand_n, speed_mps, grade_rad=0.0):
-    """(lowest, highest) front axle force [N] the rules a table was designed to allow at a brake force [N].
-
-    ECE R13H in the regulation's frame (Annex 5 loads at the brakes' rate z = F/(m g)): the stability rule on
-    its range (front at or above the ideal split) and the minimum-rate rule (each axle's utilisation at most
-    k_allowed(z)); in the physical frame as well where the table's rules hold it (``meta['design']['frames']``);
-    with stability ``every`` also the real loads' ideal split at every rate. Grip is left to the friction ellipse.
-    """
-    d = np.asarray(demand_n, float)
-    design = table_meta.get("design", {})
-    frames = tuple(design.get("frames", ("regulation", "physical")))
-    lo, hi = np.zeros_like(d), d.copy()
-    z = d / model.weight_n
-    decel = (d + model.road_load_n(speed_mps, grade_rad)) / model.mass_kg
-    held = [(regulation_loads_n(model, z), z)]
-    if "physical" in frames:
-        held.append((model.axle_loads_n(decel, speed_mps, grade_rad), decel / model.g))
-    if regulation is not None:
-        s_lo, s_hi = regulation.stability_decel_range_g
-        for (n1, n2), rate in held:
-            k = ece_max_utilisation(regulation, rate)
-            rule = np.isfinite(k)
-            ka = np.where(rule, k, 0.0)
-            hi = np.where(rule, np.minimum(hi, ka * n1), hi)
-            lo = np.where(rule, np.maximum(lo, d - ka * n2), lo)
-            stab = (rate >= s_lo) & (rate <= s_hi)
-            lo = np.where(stab, np.maximum(lo, d * n1 / (n1 + n2)), lo)
-    if design.get("stability_margin") == "every":
-        f1, f2 = model.axle_loads_n(decel, speed_mps, grade_rad)
-        lo = np.maximum(lo, d * f1 / (f1 + f2))
-    return lo, np.maximum(hi, lo)
-
-
-class OptimalInWheel(OptimalTable):
-    """``optimal``: the certified table of a car with in-wheel motors (the SC19, issue 12).
-
-    The table gives regen per axle; each axle's pair of motors shares it equally
-    (left/right symmetric: unequal brake forces left and right would yaw the car
-    in straight braking; :mod:`blendopt.design.multi` certifies the four-motor
-    allocation under that symmetry). With ``corner_grip`` and a cycle that
-    records lateral acceleration, an axle whose longitudinal force would leave
-    the friction ellipse beside the lateral force it carries
-    (:func:`ellipse_room_n`) first moves regen to the other axle, as far as that
-    axle's ellipse, its motors' capacity and the table's rules
-    (:func:`rule_band_n`) let it (the total regen, the friction and so the
-    battery's power stay); a series table moves friction the same way; only what
-    cannot move is given up (parallel tables: the regen given up goes to the
-    friction line, so the axle sheds 1 - its friction share of it); where no
-    regen is left the ABS/EBD layer takes over as for every strategy. A table
-    with a lateral-acceleration axis has the ellipse designed in and reads the
-    lateral acceleration instead.
-    """
-
-    name = "optimal"
-    description = "certified optimal table, four in-wheel motors"
-
-    def __init__(self, model, brakes, capacity=None, driven_axles=("front",), regulation=None, table=None,
-                 params=None):
-        self.architecture = params.architecture if params is not None else "parallel"
-        super().__init__(model, brakes, capacity, driven_axles, regulation, table)
-        self.corner_aware = bool(params.corner_grip) if params is not None else False
-        valid = table.meta.get("design", {}).get("valid_for_mu_at_least") if "mu" not in table.axis_names else None
-        self.min_mu = float(valid) if valid is not None else 0.0  # a robust table holds for mu >= its design grip
-
-    def _split(self, point: OperatingPoint, demand_n, cap_front_n, cap_rear_n, lateral_g=None) -> BrakeSplit:
-        below = np.asarray(point.mu, float) < self.min_mu
-        if np.any(below):  # a road below the robust table's design grip: no regen (friction on the line)
-            cap_front_n = np.where(below, 0.0, np.inf if cap_front_n is None else cap_front_n)
-            cap_rear_n = np.where(below, 0.0, np.inf if cap_rear_n is None else cap_rear_n)
-        return super()._split(point, demand_n, cap_front_n, cap_rear_n, lateral_g)
-
-    def split_force(self, demand_n, speed_mps=0.0, soc=0.5, mu=1.0, grade_rad=0.0, capacity=None, loads=None,
-                    lateral_mps2=None) -> BrakeSplit:
-        """As :meth:`Strategy.split_force`; with ``lateral_mps2`` [m/s^2] per point, regen yields to the ellipse."""
-        if lateral_mps2 is None or not self.corner_aware:
-            return super().split_force(demand_n, speed_mps, soc, mu, grade_rad, capacity, loads)
-        if "lateral_g" in self.table.axis_names:  # the ellipse is in the table
-            return super().split_force(demand_n, speed_mps, soc, mu, grade_rad, capacity, loads, lateral_mps2)
-        # the table's own split (before the ABS/EBD layer), as Strategy.split_force builds it
-        point, demand, cap_front, cap_rear, road = self._corner_point(demand_n, speed_mps, soc, mu, grade_rad,
-                                                                      capacity, loads)
-        base = self._split(point, demand, cap_front, cap_rear)
-        room_f, room_r = ellipse_room_n(self.model, point.mu, lateral_mps2, (demand + road) / self.model.mass_kg,
-                                        point.speed_mps, point.grade_rad)
-        ff, fr = np.array(base.friction_front_n, float), np.array(base.friction_rear_n, float)
-        rf, rr = np.array(base.regen_front_n, float), np.array(base.regen_rear_n, float)
-        cap_f, cap_r = np.broadcast_to(cap_front, rf.shape), np.broadcast_to(cap_rear, rr.shape)
-        if isinstance(self.capacity, RegenLimits):
-            # the battery-scaled capacities are a joint DC-power budget (see _fit_limits): regen may move up to the
-            # receiving motors' own limit, and the result is fitted into the budget again
-            m_f, m_r = (np.broadcast_to(m, rf.shape) for m in self.capacity.motor_limits_n(point.speed_mps))
-            ff, fr, rf, rr = self._move_to_room(point, demand, ff, fr, rf, rr, room_f, room_r, m_f, m_r)
-            if _same_factor(cap_f, m_f, cap_r, m_r).all():
-                ff, fr, rf, rr = self._fit_limits(point.speed_mps, ff, fr, rf, rr, cap_f, cap_r)
-            else:
-                ff, fr, rf, rr = self._per_axle(ff, fr, rf, rr, cap_f, cap_r)
-        else:
-            ff, fr, rf, rr = self._move_to_room(point, demand, ff, fr, rf, rr, room_f, room_r, cap_f, cap_r)
-        phi = self.brakes.front_share if self.architecture == "parallel" else None
-        for _ in range(CORNER_PASSES):  # regen one axle sheds loads the other's friction (parallel): repeat
-            changed = False
-            for axle in ("front", "rear"):
-                fx = ff + rf if axle == "front" else fr + rr
-                room = room_f if axle == "front" else room_r
-                regen = rf if axle == "front" else rr
-                keep = 1.0 - (phi if axle == "front" else 1.0 - phi) if phi is not None else 0.0
-                if keep <= 0:  # series: the axle's own friction would take it back; the ABS layer acts
-                    continue
-                cut = np.minimum(regen, np.maximum(fx - room, 0.0) / keep)
-                if not np.any(cut > 1e-9):
-                    continue
-                changed = True
-                if axle == "front":
-                    rf = rf - cut
-                else:
-                    rr = rr - cut
-                ff, fr = ff + phi * cut, fr + (1.0 - phi) * cut
-            if not changed:
-                break
-        return enforce_grip(self.model, BrakeSplit(ff, fr, rf, rr), demand, point.mu, point.speed_mps,
-                            point.grade_rad, loads)
-
-    def _move_to_room(self, point, demand, ff, fr, rf, rr, room_f, room_r, cap_f, cap_r):
-        """Move longitudinal force from an axle outside its friction ellipse to the other axle [N].
-
-        Regen moves first (the total regen stays, and so do the friction and the battery's power), as far as
-        the receiving axle's ellipse room, its motors' capacity and the table's rules (:func:`rule_band_n`: the
-        front force stays within the band R13H and the stability rule allow) let it; a series table then moves
-        friction the same way (its brakes are by wire). Returns the forces (friction front, rear, regen front,
-        rear) [N].
-        """
-        lo, hi = rule_band_n(self.model, self.regulation, self.table.meta, demand, point.speed_mps, point.grade_rad)
-        for kind in ("regen", "friction") if self.architecture == "series" else ("regen",):
-            for source in ("front", "rear"):
-                f1, f2 = ff + rf, fr + rr
-                if source == "front":
-                    excess = np.maximum(f1 - room_f, 0.0)
-                    have = rf if kind == "regen" else ff
-                    space = np.maximum(room_r - f2, 0.0)
-                    head = np.maximum(cap_r - rr, 0.0) if kind == "regen" else np.inf
-                    rule = np.maximum(f1 - lo, 0.0)  # the front may fall to the rules' floor
-                else:
-                    excess = np.maximum(f2 - room_r, 0.0)
-                    have = rr if kind == "regen" else fr
-                    space = np.maximum(room_f - f1, 0.0)
-                    head = np.maximum(cap_f - rf, 0.0) if kind == "regen" else np.inf
-                    rule = np.maximum(hi - f1, 0.0)  # the front may rise to the rules' ceiling
-                move = np.minimum(np.minimum(excess, have), np.minimum(np.minimum(space, head), rule))
-                if not np.any(move > 1e-9):
-                    continue
-                sign = 1.0 if source == "front" else -1.0  # + moves front -> rear
-                if kind == "regen":
-                    rf, rr = rf - sign * move, rr + sign * move
-                else:
-                    ff, fr = ff - sign * move, fr + sign * move
-        return ff, fr, rf, rr

@@ -99,7 +99,7 @@ ENTRIES: tuple[Entry, ...] = (
           parameters="BrakePedalParams", needs_powertrain=True, thesis_name="0.6g strategy"),
     Entry(name="brake_0p8g", factory=f"{_T}:Brake0p8g", label="0.8 g brake pedal", colour="tab:green",
           parameters="BrakePedalParams", needs_powertrain=True, thesis_name="0.8g strategy"),
-    Entry(name="optimal", factory=f"{_O}:OptimalInWheel", label="optimal table, in-wheel motors", colour="tab:purple",
+    Entry(name="optimal", factory="blendopt.strategies.inwheel:OptimalInWheel", label="optimal table, in-wheel motors", colour="tab:purple",
           parameters="OptimalStrategyParams", table="problem", bound="table"),
 )
 

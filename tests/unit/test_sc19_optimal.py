@@ -19,9 +19,10 @@ from blendopt.design.certify import certify_table, table_stored_power_w
 from blendopt.design.grid import design_table
 from blendopt.design.reduce import tightening_from_meta
 from blendopt.physics import battery as bat
+from blendopt.physics.braking import ellipse_room_n
 from blendopt.problem import load_problem
 from blendopt.strategies import make_strategy, strategy_names
-from blendopt.strategies.optimal import OptimalInWheel, ellipse_room_n
+from blendopt.strategies.inwheel import OptimalInWheel
 
 PROBLEMS = Path(blendopt.__file__).resolve().parent / "data" / "problems"
 M, G, WB, A_CG, H = 253.0, 9.81, 1.525, 0.838, 0.295   # Table 5.1
@@ -228,8 +229,39 @@ def test_per_axle_capacities_are_honoured(coarse, table):
     assert np.all(np.asarray(free.regen_rear_n) > 50.0)
     cut = strat.split_force(demand, v, 0.5, 2.0, capacity=(m_f, np.zeros(4)))
     assert np.all(np.asarray(cut.regen_rear_n) == 0.0)
-    np.testing.assert_allclose(cut.regen_front_n, free.regen_front_n, atol=1e-9)
+    # the front keeps the table's own regen (no room to turn friction into regen: along the 70:30 line that
+    # would need rear regen too)
+    raw = table.evaluate(np.stack([demand / (M * G), v * 3.6, np.full(4, 0.5)], axis=-1))
+    np.testing.assert_allclose(cut.regen_front_n, raw[:, table.output_index("regen_front_n")], atol=1e-9)
     fric = np.asarray(cut.friction_front_n) + np.asarray(cut.friction_rear_n)
     np.testing.assert_allclose(np.asarray(cut.friction_front_n), 0.7 * fric, atol=1e-6)
     total = fric + np.asarray(cut.regen_front_n)
     np.testing.assert_allclose(total, demand, rtol=1e-9)
+
+
+def test_friction_the_battery_could_take_becomes_regen_on_the_same_axles(coarse, table):
+    # Between the 20 and 50 km/h nodes the optimum bends: at 20 km/h a 1 g stop is all regen (the demand
+    # limits it), at 50 km/h the battery's charge power does (F = P / v). Linear interpolation between the two
+    # gives less regen than the battery takes at 35 km/h. At run time the strategy turns the friction left
+    # into regen on the same axles: hand check that (1) the DC power is the battery's charge limit at that SoC,
+    # (2) each axle's total force is what the table's own regen plus the 70:30 friction line give (the rules act
+    # on those), (3) friction stays on the 70:30 line, (4) the table alone would have stored less.
+    strat = make_strategy("optimal", coarse, table=table)
+    cap = strat.capacity
+    v = np.array([35.0, 38.0, 42.0]) / 3.6
+    soc = np.full(3, 0.5)
+    demand = np.array([1.0, 1.05, 0.95]) * M * G
+    p_ch = bat.max_charge_power_w(coarse.battery, soc)
+    sp = strat.split_force(demand, v, soc, 1.5, capacity=cap(v, soc))
+    rf, rr = np.asarray(sp.regen_front_n), np.asarray(sp.regen_rear_n)
+    ff, fr = np.asarray(sp.friction_front_n), np.asarray(sp.friction_rear_n)
+    np.testing.assert_allclose(-cap.dc_power_w(rf, rr, v), p_ch, rtol=1e-6)
+    # the table's own outputs at the braking rate F/(m g), speed [km/h], SoC
+    raw = table.evaluate(np.stack([demand / (M * G), v * 3.6, soc], axis=-1))
+    t_rf, t_rr = raw[:, table.output_index("regen_front_n")], raw[:, table.output_index("regen_rear_n")]
+    need = demand - t_rf - t_rr
+    assert np.all(need > 50.0)  # the table leaves friction here
+    np.testing.assert_allclose(ff + rf, t_rf + 0.7 * need, rtol=1e-9)
+    np.testing.assert_allclose(fr + rr, t_rr + 0.3 * need, rtol=1e-9)
+    np.testing.assert_allclose(ff, 0.7 * (ff + fr), atol=1e-6)
+    assert np.all(-cap.dc_power_w(t_rf, t_rr, v) < 0.97 * p_ch)
