@@ -8,7 +8,8 @@ and grid tables, on WLTC, NEDC, US06 and UDDS: the energy the table stores as a
 share of the bound of the same rules (``blendopt.design.bound.cycle_bound`` with the problem's ``[rules]``),
 the simulator's violation counts (grip, ECE R13H, stability; by the same rules), the table's final
 independent check (points over 1 N among ``check_points`` random off-grid points, every cell and box centre)
-and the best heuristic of the architecture for reference.
+a fresh check of the table at 100,000 random off-grid points (another seed than the design's) and the best
+heuristic of the architecture for reference.
 
 SC19 cases: ``--laps`` laps of its track at driver factors 0.65 (the thesis' pace), 0.8 and 0.9: eta_b of
 ``optimal`` (the problem's robust table, with its corner move) and of the grid table, of every heuristic with
@@ -29,6 +30,7 @@ import sys
 import blendopt
 from blendopt.design.bound import cycle_bound
 from blendopt.design.cache import cached_table
+from blendopt.design.check import check_table
 from blendopt.problem import load_problem
 from blendopt.sim import corners, lapsim
 from blendopt.sim.simulate import simulate
@@ -38,6 +40,7 @@ CYCLES = ("wltc3b", "nedc", "us06", "udds")
 URBAN = (("urban_fwd", None), ("urban_fwd_rear", {"powertrain.drive_units[0].axle": "rear"}), ("urban_awd", None),
          ("bmw_i3", None), ("sc19", None))
 DRIVER_FACTORS = (0.65, 0.8, 0.9)
+FRESH_CHECK_POINTS, FRESH_CHECK_SEED = 100_000, 2026
 
 
 def _violations(res) -> dict:
@@ -57,6 +60,8 @@ def urban_rows(name: str, changes: dict | None) -> list[dict]:
     for arch, kind in cases:
         table = cached_table(pb, arch, kind)
         check = table.meta["check"]
+        # and a fresh check at 100,000 random off-grid points (another seed than the design's rounds)
+        fresh = check_table(pb, table, FRESH_CHECK_POINTS, seed=FRESH_CHECK_SEED).summary()
         strat = make_strategy(f"optimal_{arch}", pb, table=table)
         heur = [h for h in strategy_names(pb) if STRATEGIES[h].architecture == arch]
         for cyc in CYCLES:
@@ -69,6 +74,8 @@ def urban_rows(name: str, changes: dict | None) -> list[dict]:
                          "share_of_bound_pct": 100.0 * run.kpis.regen_energy_kwh / bound.recoverable_energy_kwh,
                          "violations": _violations(run), "check_points": check["points"],
                          "check_over_1_n": check["over_1_n"], "check_worst_n": check["worst_n"],
+                         "fresh_check_points": fresh["points"], "fresh_check_over_1_n": fresh["over_1_n"],
+                         "fresh_check_worst_n": fresh["worst_n"],
                          "best_heuristic": best[0], "best_heuristic_wh": best[1].kpis.regen_energy_kwh * 1e3})
     return rows
 
@@ -131,12 +138,12 @@ def main(argv=None) -> int:
             if not a.only or name in a.only:
                 doc["urban"] += urban_rows(name, changes)
         print(f"{'problem':15} {'arch':9} {'cycle':7} {'stored':>8} {'bound':>8} {'share':>7} {'viol g/e/s':>11} "
-              f"{'check>1N':>9} {'best heuristic':>18}")
+              f"{'check>1N':>9} {'100k>1N':>8} {'best heuristic':>18}")
         for r in doc["urban"]:
             v = r["violations"]
             print(f"{r['problem']:15} {r['architecture']:9} {r['cycle']:7} {r['stored_wh']:8.1f} {r['bound_wh']:8.1f} "
                   f"{r['share_of_bound_pct']:6.2f}% {v['grip']:>3}/{v['ece']}/{v['stability']:<5} "
-                  f"{r['check_over_1_n']:>9} {r['best_heuristic']:>18}")
+                  f"{r['check_over_1_n']:>9} {r['fresh_check_over_1_n']:>8} {r['best_heuristic']:>18}")
         doc["urban_min_share_pct"] = min(r["share_of_bound_pct"] for r in doc["urban"])
     if not a.no_sc19:
         doc["sc19"] = sc19_rows(a.laps)

@@ -65,7 +65,11 @@ class OptimalInWheel(OptimalTable):
     (:func:`rule_band_n`) let it (the total regen, the friction and so the
     battery's power stay); a series table moves friction the same way; only what
     cannot move is given up (parallel tables: the regen given up goes to the
-    friction line, so the axle sheds 1 - its friction share of it); where no
+    friction line, so the axle sheds 1 - its friction share of it, and the
+    other axle takes that), as far as the declared rules let the front force
+    go (:func:`rule_band_n`): the ellipse is not a declared rule, so a rule is
+    never broken for it, and an axle still outside it is what the study's
+    corner summary counts (:func:`blendopt.sim.corners.corner_braking_summary`); where no
     regen is left the ABS/EBD layer takes over as for every strategy. A table
     with a lateral-acceleration axis has the ellipse designed in and reads the
     lateral acceleration instead.
@@ -117,6 +121,9 @@ class OptimalInWheel(OptimalTable):
         else:
             ff, fr, rf, rr = self._move_to_room(point, demand, ff, fr, rf, rr, room_f, room_r, cap_f, cap_r)
         phi = self.brakes.front_share if self.architecture == "parallel" else None
+        # a cut moves force to the other axle (parallel: the friction line takes the regen given up), within the
+        # band the declared rules allow the front force: the ellipse is kept only as far as the rules let it
+        lo, hi = rule_band_n(self.model, self.regulation, self.table.meta, demand, point.speed_mps, point.grade_rad)
         for _ in range(CORNER_PASSES):  # regen one axle sheds loads the other's friction (parallel): repeat
             changed = False
             for axle in ("front", "rear"):
@@ -126,7 +133,9 @@ class OptimalInWheel(OptimalTable):
                 keep = 1.0 - (phi if axle == "front" else 1.0 - phi) if phi is not None else 0.0
                 if keep <= 0:  # series: the axle's own friction would take it back; the ABS layer acts
                     continue
-                cut = np.minimum(regen, np.maximum(fx - room, 0.0) / keep)
+                # front cut: the front falls by keep x (to the floor lo); rear cut: the front rises by keep x (to hi)
+                band = np.maximum((ff + rf - lo) if axle == "front" else (hi - ff - rf), 0.0) / keep
+                cut = np.minimum(np.minimum(regen, np.maximum(fx - room, 0.0) / keep), band)
                 if not np.any(cut > 1e-9):
                     continue
                 changed = True

@@ -265,3 +265,29 @@ def test_friction_the_battery_could_take_becomes_regen_on_the_same_axles(coarse,
     np.testing.assert_allclose(fr + rr, t_rr + 0.3 * need, rtol=1e-9)
     np.testing.assert_allclose(ff, 0.7 * (ff + fr), atol=1e-6)
     assert np.all(-cap.dc_power_w(t_rf, t_rr, v) < 0.97 * p_ch)
+
+
+def test_a_corner_cut_never_breaks_r13h_for_the_ellipse(coarse, table):
+    # At 0.55 g in a 1.4 g corner the rear axle has almost no room beside its lateral force: the strategy moves
+    # rear regen to the front and cuts the rest (the regen given up goes to the 70:30 friction line, which also
+    # raises the front). The ellipse is not a declared rule: the front force may rise only to R13H's cap, by hand
+    # k(z) N1 with k = 0.2 + (z - 0.1)/0.85 (z >= 0.1 + 0.85 (k - 0.2)) and N1 = W (b + z h)/L; the rear keeps
+    # the rest, outside its ellipse (what the study's corner summary counts), and the demand is met.
+    s = make_strategy("optimal", coarse, table=table)
+    w = M * G
+    z = 0.55
+    demand, v, soc, mu = np.array([z * w]), np.array([10.0]), 0.5, 1.5
+    ay = np.array([1.4 * G])
+    straight = s.split_force(demand, v, soc, mu)
+    assert float(straight.regen_rear_n[0]) > 300.0  # regen on the rear to move or cut
+    bent = s.split_force(demand, v, soc, mu, lateral_mps2=ay)
+    front = float(bent.friction_front_n[0] + bent.regen_front_n[0])
+    rear = float(bent.friction_rear_n[0] + bent.regen_rear_n[0])
+    cap = (0.2 + (z - 0.1) / 0.85) * w * (B_CG + z * H) / WB
+    assert front == pytest.approx(cap, rel=1e-6)
+    assert front + rear == pytest.approx(z * w, rel=1e-12)
+    decel = (demand + s.model.road_load_n(v)) / M
+    room_r = float(ellipse_room_n(s.model, mu, ay, decel, v)[1][0])
+    assert rear > room_r + 100.0
+    fric = float(bent.friction_front_n[0] + bent.friction_rear_n[0])
+    assert float(bent.friction_front_n[0]) == pytest.approx(0.7 * fric, abs=1e-6)
