@@ -510,7 +510,57 @@ def test_two_units_on_one_axle_store_at_least_what_one_does(tmp_path):
     both = solve_points(pb2, DesignSpec.from_problem(pb2, "series"), z, v, s, mu)
     assert np.all(one.stored_w > 1000.0)
     assert np.all(both.stored_w > 0.9 * one.stored_w), (both.stored_w, one.stored_w)
-    # Not yet the full superset property: started from no regen, IPOPT stops at a local optimum 4.9 % under the
-    # one-unit car at 0.1 g (16.78 kW against 17.65 kW); at 0.2 and 0.3 g the second unit adds (32.35 / 41.52 kW
-    # against 31.74 / 39.33). A start from the one-unit optimum would close it (the issue 21 note).
+    # Not the full superset property, and not the NLP's fault: at 0.1 g the NLP puts all 1,471.5 N on one unit
+    # (17.79 kW at the bus, as the one-unit car), but the table's stored power and the simulator share an axle's
+    # force among its units in proportion to their limits (powertrain.axle_electrical_power_w), two em80 at
+    # 735.75 N each: 16.91 kW at the bus, 16.78 kW stored against 17.65 kW. At 0.2 and 0.3 g the second unit adds
+    # (32.35 / 41.52 kW against 31.74 / 39.33). Running an axle's units as the table's per-unit outputs say
+    # would close it (the issue 21 note).
     assert np.sum(both.stored_w >= one.stored_w) >= 2
+
+
+def test_checker_leaves_out_only_standstill_points_where_no_split_is_safe_standing_and_rolling():
+    """check_table does not count a standstill point where no split keeps both axles within grip for the
+    standing car and the car rolling at 0+ (its rolling resistance f0 W adds to the deceleration, moving load
+    to the front). By hand: the front may take at most mu Fz1 of the standing car (the smaller front load), the
+    rear at most mu Fz2 of the rolling one, so a safe split exists while D <= mu (Fz1(D) + Fz2(D + f0 W))
+    = mu W (1 - f0 h / L). A split with all the force on the front friction is counted below that demand (its
+    excess D - mu Fz1 by hand), not above it, and always counted on a moving car."""
+    from blendopt.design.check import RULES, check_table
+    from blendopt.lut import FORCE_OUTPUTS, Axis, LookupTable, Output
+    from blendopt.physics.vehicle import VehicleModel
+
+    pb = load_problem("urban_fwd")
+    model = VehicleModel.from_problem(pb)
+    w, h, l = model.weight_n, model.h_m, model.l_m
+    f0 = pb.vehicle.rolling_resistance.f0
+    z_star = 1.0 - f0 * h / l  # mu = 1: the largest safe standstill braking rate [g]
+    assert 0.001 < 1.0 - z_star < 0.01
+    below, above = z_star - 0.4 * (1 - z_star), z_star + 0.4 * (1 - z_star)
+    axes = (Axis("decel_g", "g", np.array([0.0, 0.5, below, above])), Axis("speed_kmh", "km/h", np.array([0.0, 10.0])),
+            Axis("soc", "-", np.array([0.5, 0.6])), Axis("mu", "-", np.array([0.5, 1.0])))
+    grids = np.meshgrid(*(a.values for a in axes), indexing="ij")
+    demand = grids[0] * w  # braking-rate axis: D = z m g
+    zero = np.zeros_like(demand)
+    values = np.stack([zero, zero, demand, zero], axis=-1)  # all on the front friction
+    meta = {"problem": pb.name, "architecture": "series", "kind": "grid",
+            "design": {"decel_basis": "brake_rate", "stability_margin": "regulation", "fade_cap_n": None,
+                       "frames": ["regulation"]}}
+    table = LookupTable(axes=axes, outputs=tuple(Output(n, "N") for n in FORCE_OUTPUTS), values=values,
+                        fallback=values, feasible=np.ones(demand.shape, bool),
+                        status=np.full(demand.shape, "fast_path", dtype=object), gap_w=zero, stored_power_w=zero,
+                        meta=meta)
+    res = check_table(pb, table, points=0, include_centres=False)
+    front = res.amount_n[RULES.index("front_grip")]
+
+    def at(z, v_kmh):
+        return int(np.nonzero((np.isclose(res.decel_g, z)) & (np.isclose(res.speed_mps * 3.6, v_kmh))
+                              & np.isclose(res.mu, 1.0) & np.isclose(res.soc, 0.5))[0][0])
+
+    assert front[at(0.5, 0.0)] == 0.0  # within the front's grip
+    fz1 = w * (model.b_m + below * h) / l  # standing: no aero, the load transfer of D = z W
+    assert front[at(below, 0.0)] == pytest.approx(below * w - fz1, rel=1e-9)  # safe split exists: counted
+    assert front[at(above, 0.0)] == 0.0  # no split is safe standing and rolling: not counted
+    v = 10.0 / 3.6  # a moving car: counted, D - mu Fz1 with the real load transfer at (D + road load) / m
+    fz1_v = model.axle_loads_n((above * w + model.road_load_n(v)) / model.mass_kg, v)[0]
+    assert front[at(above, 10.0)] == pytest.approx(above * w - fz1_v, rel=1e-9)
