@@ -448,8 +448,8 @@ def _battery_cure_weight(problem, axes, soc) -> np.ndarray:
 
 
 def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points: int, nlp=None, solver="auto",
-             progress=None, initial: Tightening | None = None, pipeline: PointPipeline | None = None
-             ) -> tuple[PointSolutions, Tightening, dict]:
+             progress=None, initial: Tightening | None = None, pipeline: PointPipeline | None = None,
+             first_check=None, seed0: int = 0) -> tuple[PointSolutions, Tightening, dict]:
     """Tighten the cells around every violation the checker finds until none is left.
 
     Each round checks the table (cells, box centres, ``check_points`` fresh
@@ -460,7 +460,9 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
     (:data:`RULE_AXES`), and those cells are designed again. The rounds stop
     after :data:`BACKOFF_CLEAN_ROUNDS` consecutive rounds find no point over
     :data:`BACKOFF_CLEAN_N` (or after :data:`BACKOFF_ROUNDS`; the report says
-    whether it converged); every point over :data:`BACKOFF_TOL_N` is cured. The cells are solved again
+    whether it converged); every point over :data:`BACKOFF_TOL_N` is cured. Round ``k`` draws its points with
+    seed ``seed0 + k``; ``first_check`` (a :class:`~blendopt.design.check.CheckResult` of the table of ``sol``,
+    e.g. a final check that found what earlier rounds missed) stands for the first round's. The cells are solved again
     by ``pipeline`` (:class:`~blendopt.design.pipeline.PointPipeline`: its NLP built once for every round;
     one is made from ``nlp``, ``solver`` and ``progress`` when not given).
     """
@@ -484,7 +486,8 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
     for rnd in range(BACKOFF_ROUNDS):
         table = table_from_solutions(problem, spec, axes, sol)
         # fresh random points every round, and one in every grid box (narrow boxes get their share)
-        res = check_table(problem, table, check_points, seed=rnd, box_points=BACKOFF_BOX_POINTS)
+        res = (first_check if rnd == 0 and first_check is not None
+               else check_table(problem, table, check_points, seed=seed0 + rnd, box_points=BACKOFF_BOX_POINTS))
         summary = res.summary()
         history.append(summary)
         if first is None:

@@ -62,6 +62,11 @@ from blendopt.design.pipeline import (  # noqa: F401
 from blendopt.design.reduce import DesignSpec
 from blendopt.lut import LookupTable
 
+# A final check over 1 N sends its points back to the back-off (as the first of further rounds, whose own points
+# are drawn from seeds RETRY_SEED_STEP * k + round) at most FINAL_RETRIES times.
+FINAL_RETRIES = 3
+RETRY_SEED_STEP = 1000
+
 
 def design_table(problem, architecture: str, kind: str = "grid", *, solver: str = "auto", backoff: bool | None = None,
                  check_points: int | None = None, progress=None, smoothing_w_per_n2: float | None = None,
@@ -134,8 +139,23 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
         extra["backoff_margins"] = tightening_meta(tight)
     extra["nlp_builds"] = pipeline.nlp_builds
     table = table_from_solutions(problem, spec, axes, sol, extra)
-    final = check_table(problem, table, check_points, seed=FINAL_SEED)
-    table.meta["check"] = {**final.summary(), "seed": FINAL_SEED, "includes": "every cell, every box centre, random points"}
+    seed = FINAL_SEED
+    final = check_table(problem, table, check_points, seed=seed)
+    retries = 0
+    while backoff and final.summary()["over_1_n"] and retries < FINAL_RETRIES:
+        # the final check's points found what the back-off's rounds missed (a narrow band near grip): they are
+        # cured as a further back-off (its first round), and the table is checked again at points of a new seed
+        retries += 1
+        sol, tight, more = back_off(problem, spec, axes, sol, check_points, initial=tight, pipeline=pipeline,
+                                    first_check=final, seed0=RETRY_SEED_STEP * retries)
+        extra["backoff"] = {**extra["backoff"], "final_retries": retries, "after": more["after"],
+                            "rounds": extra["backoff"]["rounds"] + more["rounds"],
+                            "converged": more["converged"], "cells_tightened": more["cells_tightened"]}
+        extra["backoff_margins"] = tightening_meta(tight)
+        table = table_from_solutions(problem, spec, axes, sol, extra)
+        seed = FINAL_SEED + 100 * retries  # (+1, +2: the smoothing's and blending's final checks)
+        final = check_table(problem, table, check_points, seed=seed)
+    table.meta["check"] = {**final.summary(), "seed": seed, "includes": "every cell, every box centre, random points"}
     table.meta["certification"] = table.certification(spec.gap_tol_w, spec.gap_tol_rel)
     if smoothing_w_per_n2:
         from blendopt.design.smooth import smooth_table
