@@ -40,7 +40,7 @@ CYCLES = ("wltc3b", "nedc", "us06", "udds")
 URBAN = (("urban_fwd", None), ("urban_fwd_rear", {"powertrain.drive_units[0].axle": "rear"}), ("urban_awd", None),
          ("bmw_i3", None), ("sc19", None))
 DRIVER_FACTORS = (0.65, 0.8, 0.9)
-FRESH_CHECK_POINTS, FRESH_CHECK_SEED = 100_000, 2026
+FRESH_CHECK_POINTS, FRESH_CHECK_SEED = 100_000, 987_654_321  # a seed no design round uses
 
 
 def _violations(res) -> dict:

@@ -135,7 +135,7 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
     extra: dict = {"margins": extra_pin, "backoff_margins": tightening_meta(pin)}
     if backoff:
         sol, tight, report = back_off(problem, spec, axes, sol, check_points, initial=pin, pipeline=pipeline)
-        extra["backoff"] = report
+        extra["backoff"] = {**report, "final_retries": 0}
         extra["backoff_margins"] = tightening_meta(tight)
     extra["nlp_builds"] = pipeline.nlp_builds
     table = table_from_solutions(problem, spec, axes, sol, extra)
@@ -148,9 +148,15 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
         retries += 1
         sol, tight, more = back_off(problem, spec, axes, sol, check_points, initial=tight, pipeline=pipeline,
                                     first_check=final, seed0=RETRY_SEED_STEP * retries)
-        extra["backoff"] = {**extra["backoff"], "final_retries": retries, "after": more["after"],
-                            "rounds": extra["backoff"]["rounds"] + more["rounds"],
-                            "converged": more["converged"], "cells_tightened": more["cells_tightened"]}
+        prev = extra["backoff"]
+        # rounds: the retry's first round cures the final check's points (no fresh check of its own); the
+        # stored-power cost adds the retry's (each relative to the table before it: a close upper estimate)
+        extra["backoff"] = {**prev, "final_retries": retries, "after": more["after"],
+                            "rounds": prev["rounds"] + more["rounds"], "converged": more["converged"],
+                            "cells_tightened": more["cells_tightened"],
+                            "stored_power_cost_pct": prev["stored_power_cost_pct"] + more["stored_power_cost_pct"],
+                            "stored_power_cost_max_w": max(prev["stored_power_cost_max_w"],
+                                                           more["stored_power_cost_max_w"])}
         extra["backoff_margins"] = tightening_meta(tight)
         table = table_from_solutions(problem, spec, axes, sol, extra)
         seed = FINAL_SEED + 100 * retries  # (+1, +2: the smoothing's and blending's final checks)

@@ -351,11 +351,13 @@ class OptimalTable(Strategy):
                 # any other capacities (a derated or disabled axle) are per-axle limits
                 prop = _same_factor(cap_f, m_f, cap_r, m_r)
                 ff, fr, rf, rr = (np.where(prop, j, q) for j, q in zip(joint, per_axle, strict=True))
-                # the room the battery and the motors leave: a joint DC budget (prop) or each axle's capacity
-                lim_f, lim_r = np.where(prop, m_f, np.minimum(cap_f, m_f)), np.where(prop, m_r, np.minimum(cap_r, m_r))
+                # the room the battery leaves, where the capacities are its scaling of the motor limits (a joint
+                # DC budget); per-axle limits of another kind (a derated axle, "unlimited" for the pedal's line)
+                # say nothing of the battery: no top-up there
                 p_max = np.where(prop, -self.capacity.dc_power_w(np.minimum(cap_f, m_f), np.minimum(cap_r, m_r),
-                                                                 np.broadcast_to(point.speed_mps, rf.shape)), np.inf)
-                ff, fr, rf, rr = self._top_up(point.speed_mps, ff, fr, rf, rr, lim_f, lim_r, p_max)
+                                                                 np.broadcast_to(point.speed_mps, rf.shape)), 0.0)
+                ff, fr, rf, rr = self._top_up(point.speed_mps, ff, fr, rf, rr, np.where(prop, m_f, 0.0),
+                                              np.where(prop, m_r, 0.0), p_max)
             else:
                 ff, fr, rf, rr = per_axle
         return BrakeSplit(ff, fr, rf, rr)
@@ -373,28 +375,37 @@ class OptimalTable(Strategy):
         both axles need regen room; series: each axle on its own). The move is the largest (one factor on
         both axles' room) that keeps each axle's regen within ``lim_f``/``lim_r`` [N], the total within the
         table's fade cap and the DC power within ``p_max`` [W] (bisection on the rising DC power), and it is
-        kept only where it stores more. Returns (friction front, rear, regen front, rear) [N].
+        kept only where it stores more (the caller gives ``lim`` and ``p_max`` 0 where its capacities are
+        not the battery's scaling of the motor limits: no top-up there). Tables whose regen surfaces were
+        smoothed or rate-limited for the pedal (``meta['smoothing']``, ``meta['blending_rate']``) are left as
+        designed. Returns (friction front, rear, regen front, rear) [N] in the shape of ``rf``.
         """
-        v = np.broadcast_to(np.asarray(v, float), rf.shape)
+        meta = self.table.meta
+        if meta.get("smoothing") or meta.get("blending_rate"):  # regen surfaces shaped for the pedal: kept as designed
+            return ff, fr, rf, rr
+        shape = np.shape(rf)
+        ff, fr, rf, rr, v, lim_f, lim_r, p_max = (np.atleast_1d(np.broadcast_to(np.asarray(x, float), shape))
+                                                  for x in (ff, fr, rf, rr, v, lim_f, lim_r, p_max))
         head_f, head_r = np.maximum(lim_f - rf, 0.0), np.maximum(lim_r - rr, 0.0)
+        ff0, fr0 = np.maximum(ff, 0.0), np.maximum(fr, 0.0)
         if self.architecture == "parallel":
             phi = self.brakes.front_share
-            big = np.inf
-            d = np.minimum(ff + fr, np.minimum(head_f / phi if phi > 0 else big,
-                                               head_r / (1.0 - phi) if phi < 1 else big))
+            big = np.full(rf.shape, np.inf)
+            d = np.minimum(np.minimum(ff0 / phi if phi > 0 else big, fr0 / (1.0 - phi) if phi < 1 else big),
+                           np.minimum(head_f / phi if phi > 0 else big, head_r / (1.0 - phi) if phi < 1 else big))
             a_f, a_r = phi * d, (1.0 - phi) * d
         else:
-            a_f, a_r = np.minimum(ff, head_f), np.minimum(fr, head_r)
-        fade = self.table.meta.get("design", {}).get("fade_cap_n")
+            a_f, a_r = np.minimum(ff0, head_f), np.minimum(fr0, head_r)
+        fade = meta.get("design", {}).get("fade_cap_n")
         if fade is not None:
             room = np.maximum(float(fade) - rf - rr, 0.0)
             k = np.where(a_f + a_r > room, room / np.where(a_f + a_r > 0, a_f + a_r, 1.0), 1.0)
             a_f, a_r = a_f * k, a_r * k
-        todo = (a_f + a_r) > 1e-6
+        todo = ((a_f + a_r) > 1e-6) & (p_max > 0.0)
         if not np.any(todo):
-            return ff, fr, rf, rr
+            return tuple(x.reshape(shape) for x in (ff, fr, rf, rr))
         t = np.zeros(rf.shape)
-        i = np.nonzero(todo)
+        i = todo
         vi, rfi, rri, afi, ari, pmi = v[i], rf[i], rr[i], a_f[i], a_r[i], p_max[i]
         stored0 = -self.capacity.dc_power_w(rfi, rri, vi)
         full = -self.capacity.dc_power_w(rfi + afi, rri + ari, vi) <= pmi
@@ -407,7 +418,8 @@ class OptimalTable(Strategy):
                 lo, hi = np.where(bis & fits, mid, lo), np.where(bis & ~fits, mid, hi)
         stored = -self.capacity.dc_power_w(rfi + lo * afi, rri + lo * ari, vi)
         t[i] = np.where(stored > stored0, lo, 0.0)
-        return ff - t * a_f, fr - t * a_r, rf + t * a_f, rr + t * a_r
+        out = (np.maximum(ff - t * a_f, 0.0), np.maximum(fr - t * a_r, 0.0), rf + t * a_f, rr + t * a_r)
+        return tuple(x.reshape(shape) for x in out)
 
     def _to_friction(self, ff, fr, x_f, x_r):
         """Friction taking back regen given up on each axle [N]: parallel on the K_b line, series on its own axle."""

@@ -291,3 +291,35 @@ def test_a_corner_cut_never_breaks_r13h_for_the_ellipse(coarse, table):
     assert rear > room_r + 100.0
     fric = float(bent.friction_front_n[0] + bent.friction_rear_n[0])
     assert float(bent.friction_front_n[0]) == pytest.approx(0.7 * fric, abs=1e-6)
+
+
+def test_the_top_up_on_a_series_table_and_where_it_must_not_act(coarse):
+    # the same hand check on a series (brake-by-wire) table of the car: each axle's friction becomes that axle's
+    # regen, so the axle totals are the table's own (its regen plus the demand's rest split as its friction is);
+    # a scalar point gives what the same point in an array gives; capacities that are not the battery's scaling
+    # of the motor limits (the fault simulator's "unlimited" capacity for the pedal's line) get no top-up
+    pb = blendopt.vary(coarse, {"strategies.optimal.architecture": "series"})
+    table = design_table(pb, "series", "robust")
+    strat = make_strategy("optimal", pb, table=table)
+    cap = strat.capacity
+    v = np.array([35.0, 38.0, 42.0]) / 3.6
+    soc = np.full(3, 0.5)
+    demand = np.array([1.0, 1.05, 0.95]) * M * G
+    sp = strat.split_force(demand, v, soc, 1.5, capacity=cap(v, soc))
+    rf, rr = np.asarray(sp.regen_front_n), np.asarray(sp.regen_rear_n)
+    ff, fr = np.asarray(sp.friction_front_n), np.asarray(sp.friction_rear_n)
+    np.testing.assert_allclose(-cap.dc_power_w(rf, rr, v), bat.max_charge_power_w(pb.battery, soc), rtol=1e-6)
+    raw = table.evaluate(np.stack([demand / (M * G), v * 3.6, soc], axis=-1))
+    t_rf, t_rr = raw[:, table.output_index("regen_front_n")], raw[:, table.output_index("regen_rear_n")]
+    t_ff, t_fr = raw[:, table.output_index("friction_front_n")], raw[:, table.output_index("friction_rear_n")]
+    need = demand - t_rf - t_rr
+    assert np.all(need > 50.0)
+    share = t_ff / (t_ff + t_fr)
+    np.testing.assert_allclose(ff + rf, t_rf + share * need, rtol=1e-9)
+    np.testing.assert_allclose(fr + rr, t_rr + (1 - share) * need, rtol=1e-9)
+    assert np.all(ff >= 0.0) and np.all(fr >= 0.0)
+    one = strat.split_force(float(demand[1]), float(v[1]), 0.5, 1.5)
+    assert float(one.regen_front_n) == pytest.approx(float(rf[1]), rel=1e-8)  # (the battery scaling's tolerance)
+    unlimited = strat.split_force(demand, v, soc, 1.5, capacity=(np.full(3, 1e12), np.full(3, 1e12)))
+    np.testing.assert_allclose(unlimited.regen_front_n, t_rf, rtol=1e-12)
+    np.testing.assert_allclose(unlimited.regen_rear_n, t_rr, rtol=1e-12)
