@@ -409,13 +409,10 @@ class OptimalTable(Strategy):
         vi, rfi, rri, afi, ari, pmi = v[i], rf[i], rr[i], a_f[i], a_r[i], p_max[i]
         stored0 = -self.capacity.dc_power_w(rfi, rri, vi)
         full = -self.capacity.dc_power_w(rfi + afi, rri + ari, vi) <= pmi
-        lo, hi = np.where(full, 1.0, 0.0), np.ones(vi.shape)
-        bis = ~full
-        if np.any(bis):
-            for _ in range(iterations):  # the largest move whose DC power fits the budget
-                mid = 0.5 * (lo + hi)
-                fits = -self.capacity.dc_power_w(rfi + mid * afi, rri + mid * ari, vi) <= pmi
-                lo, hi = np.where(bis & fits, mid, lo), np.where(bis & ~fits, mid, hi)
+        lo = np.where(full, 1.0, 0.0)
+        if not np.all(full):  # the largest move whose DC power fits the budget
+            lo = _fitting_end(lambda m: -self.capacity.dc_power_w(rfi + m * afi, rri + m * ari, vi) <= pmi,
+                              lo, np.ones(vi.shape), iterations)
         stored = -self.capacity.dc_power_w(rfi + lo * afi, rri + lo * ari, vi)
         t[i] = np.where(stored > stored0, lo, 0.0)
         out = (np.maximum(ff - t * a_f, 0.0), np.maximum(fr - t * a_r, 0.0), rf + t * a_f, rr + t * a_r)
@@ -468,15 +465,24 @@ class OptimalTable(Strategy):
             x_f = np.minimum(delta - x_r, rf)  # the rear ran out: the rest from the front
             return x_f, x_r
 
-        lo, hi = np.zeros_like(rf), np.where(over, tot, 0.0)
-        for _ in range(iterations):  # the smallest Delta whose DC power fits
-            mid = 0.5 * (lo + hi)
-            x_f, x_r = removed(mid)
-            fits = -self.capacity.dc_power_w(rf - x_f, rr - x_r, v) <= p_max
-            hi, lo = np.where(fits, mid, hi), np.where(fits, lo, mid)
+        def fits(delta):
+            x_f, x_r = removed(delta)
+            return -self.capacity.dc_power_w(rf - x_f, rr - x_r, v) <= p_max
+
+        hi = _fitting_end(fits, np.where(over, tot, 0.0), np.zeros_like(rf), iterations)  # the smallest Delta that fits
         x_f, x_r = removed(np.where(over, hi, 0.0))
         ff, fr = self._to_friction(ff, fr, x_f, x_r)
         return ff, fr, rf - x_f, rr - x_r
+
+
+def _fitting_end(fits, fit, other, iterations: int):
+    """Bisection of a monotone predicate per element: from ``fit`` (where ``fits`` holds) and ``other`` (where it
+    does not, or equal to ``fit``), the point nearest the switch on the side that fits."""
+    for _ in range(iterations):
+        mid = 0.5 * (fit + other)
+        ok = fits(mid)
+        fit, other = np.where(ok, mid, fit), np.where(ok, other, mid)
+    return fit
 
 
 def _same_factor(cap_f, m_f, cap_r, m_r, rel: float = 1e-9):
