@@ -298,6 +298,7 @@ class Reduced:
     battery_w: np.ndarray
     front_share: float
     architecture: str
+    pinned: np.ndarray | None = None  # per point: the front force pinned where two margins clash (no NLP there)
 
     @property
     def size(self) -> int:
@@ -377,14 +378,15 @@ def reduce_points(problem, spec: DesignSpec, decel_g, speed_mps, soc, mu,
         if np.any(rolling != z_v):
             z_vs.append(rolling)
     fy1, fy2 = lateral_forces_n(model, ay)
+    grip_hi, grip_lo = demand.copy(), np.zeros(n)
     for z_p in z_vs:
         # grip: the tyres see the real load transfer (deceleration with the road loads); in a corner each axle's
         # friction ellipse leaves sqrt((mu F_z)^2 - F_y^2) for braking
         fz1, fz2 = model.axle_loads_n(z_p * g, v)
         room1 = np.sqrt(np.maximum((m_ * fz1) ** 2 - fy1 * fy1, 0.0))
         room2 = np.sqrt(np.maximum((m_ * fz2) ** 2 - fy2 * fy2, 0.0))
-        hi = np.minimum(hi, np.where(fy1 > 0, room1, m_ * fz1))
-        lo = np.maximum(lo, demand - np.where(fy2 > 0, room2, m_ * fz2))
+        grip_hi = np.minimum(grip_hi, np.where(fy1 > 0, room1, m_ * fz1))
+        grip_lo = np.maximum(grip_lo, demand - np.where(fy2 > 0, room2, m_ * fz2))
     held = [(False, z_b)] + [(True, z_p) for z_p in z_vs if "physical" in spec.frames]
     for physical, rate in held:
         # the regulation's frame: R13H Annex 5 loads (static + z h P/l, no aero) at the brakes' rate, as the
@@ -404,9 +406,30 @@ def reduce_points(problem, spec: DesignSpec, decel_g, speed_mps, soc, mu,
     if "physical" not in spec.frames:  # the friction split's preference (not a rule): the front locks first in both
         p1, p2 = model.axle_loads_n(z_vs[-1] * g, v)  # (at standstill: the rolling car's, as the fallback)
         target = np.maximum(target, demand * p1 / (p1 + p2))
+    rules_lo, rules_hi = lo, hi  # the rules besides grip
+    lo, hi = np.maximum(rules_lo, grip_lo), np.minimum(rules_hi, grip_hi)
     feasible = lo <= hi + 1e-9 * np.maximum(demand, 1.0)
     hi_t = np.maximum(hi - tight.hi_n, np.minimum(lo, hi))
     lo_t = np.minimum(lo + tight.lo_n, hi_t)
+    # both margins at once leaving no band: the back-off cures the front's grip on one side of a box and the
+    # rear's on the other (next to the grip edge, where a parallel car's K_b line meets the ideal split), each
+    # cure pushing the cell toward the other's violation. The cell goes to the reference the edge bands measure
+    # departures from (friction on the K_b line, or the ideal split), as far as the rules let it (a parallel
+    # table: grip as the checker counts it, each axle allowed what friction on the K_b line alone puts
+    # there): there, interpolation toward an infeasible neighbour's fallback adds no grip
+    # excess. The NLP does not solve such a cell again (its margins leave it no point): the search's is exact
+    clash = (tight.hi_n > 0) & (tight.lo_n > 0) & (lo + tight.lo_n > hi - tight.hi_n) & feasible
+    if np.any(clash):
+        if spec.architecture == "parallel":
+            kb = problem.brakes.front_share * demand
+            ref = kb
+            low = np.maximum(rules_lo, np.minimum(grip_lo, kb))
+            high = np.minimum(rules_hi, np.maximum(grip_hi, kb))
+        else:
+            ref, low, high = target, lo, hi
+        pin = np.clip(ref, low, np.maximum(low, high))
+        hi_t = np.where(clash, pin, hi_t)
+        lo_t = np.where(clash, pin, lo_t)
     caps = np.zeros((len(infos), n))
     for info in infos:
         lim = ptm.unit_regen_force_limit_n(info.unit, v, problem.powertrain.wheel_radius_m)
@@ -418,7 +441,8 @@ def reduce_points(problem, spec: DesignSpec, decel_g, speed_mps, soc, mu,
     return Reduced(decel_g=z, speed_mps=v, soc=s, mu=m_, demand_n=demand, z_brake_g=z_b, z_vehicle_g=z_v,
                    f1_lo_n=lo_t, f1_hi_n=hi_t, f1_target_n=target, axles_feasible=feasible, cap_n=caps,
                    fade_cap_n=np.full(n, spec.fade_cap_n), battery_w=p_max,
-                   front_share=problem.brakes.front_share, architecture=spec.architecture)
+                   front_share=problem.brakes.front_share, architecture=spec.architecture,
+                   pinned=clash)
 
 
 def ideal_fallback_n(problem, decel_g, speed_mps, spec: DesignSpec | None = None):
