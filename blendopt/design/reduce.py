@@ -280,6 +280,11 @@ class Reduced:
         DC power the battery accepts, tightened [W] (inf without a battery).
     front_share : float
         Front share of the friction line K_b/(1+K_b) (parallel architecture).
+    architecture : str
+        'series' or 'parallel'.
+    pinned : ndarray of bool, optional
+        Points whose front force the clash of two back-off margins pinned to the reference (the K_b line's
+        share, or the ideal split): f1_lo_n = f1_hi_n there.
     """
 
     decel_g: np.ndarray
