@@ -398,12 +398,16 @@ RULE_AXES = {"front_grip": ("decel_g", "speed_kmh", "mu", "lateral_g"),
 # 0.22-0.55 km/h boxes at the SoC taper's top, where the cap-lifted fwd series table still broke the battery
 # limit by up to 30 N at 1-3 of 250,000 fresh points after converging
 # (two: on the braking-rate axis, with one, a fresh final-check point in the SoC taper's top box of a coarse urban
-# table still broke the battery limit by 2.6 N after the rounds converged)
-BACKOFF_BOX_POINTS = 2
+# table still broke the battery limit by 2.6 N after the rounds converged; four: with two, 2 of 16 fresh
+# 100,000-point checks of the SC19's grid table found a point 1.2-1.3 N over the battery's limit at 113-117 km/h
+# and SoC 0.999, where the regen allocation shifts between deceleration nodes under a binding charge limit; with
+# four none did, and the urban tables' design time rose by 3-12 %)
+BACKOFF_BOX_POINTS = 4
 BACKOFF_CLEAN_ROUNDS = 2
 # a round is clean when no point breaks a rule by more than this [N] (the issue's threshold); points between
 # BACKOFF_TOL_N and it are still cured. Next to the grip edge the pinned cells leave no room for a margin and
-# interpolation keeps 0.5-0.85 N of grip excess there, so "nothing over BACKOFF_TOL_N" never came
+# interpolation keeps some grip excess there (0.5-0.85 N before clashing margins were pinned to the reference,
+# mostly under EDGE_TOL_N since), so "nothing over BACKOFF_TOL_N" is not asked
 BACKOFF_CLEAN_N = 1.0  # the back-off stops after this many consecutive rounds of fresh points find nothing
 
 
@@ -515,7 +519,9 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
             if cure == "battery":
                 add = add * np.maximum(res.speed_mps[bad][hit], 1.0)  # N at the point's speed -> W
                 add = add / _battery_cure_weight(problem, axes, res.soc[bad][hit])
-            margin = _spread_margin(axes, x[hit], add, rule)
+            # (a cell holding its fallback is never solved again: it takes no margin, so that re-certifying the
+            # table from its recorded margins finds it as infeasible as its first design did)
+            margin = np.where(sol.feasible, _spread_margin(axes, x[hit], add, rule), 0.0)
             if cure == "hi":
                 tight.hi_n[:] += margin
             elif cure == "lo":

@@ -418,11 +418,13 @@ def reduce_points(problem, spec: DesignSpec, decel_g, speed_mps, soc, mu,
     lo_t = np.minimum(lo + tight.lo_n, hi_t)
     # both margins at once leaving no band: the back-off cures the front's grip on one side of a box and the
     # rear's on the other (next to the grip edge, where a parallel car's K_b line meets the ideal split), each
-    # cure pushing the cell toward the other's violation. The cell goes to the reference the edge bands measure
-    # departures from (friction on the K_b line, or the ideal split), as far as the rules let it (a parallel
-    # table: grip as the checker counts it, each axle allowed what friction on the K_b line alone puts
-    # there): there, interpolation toward an infeasible neighbour's fallback adds no grip
-    # excess. The NLP does not solve such a cell again (its margins leave it no point): the search's is exact
+    # cure pushing the cell toward the other's violation. Between the two cures' demands (floor lo + margin,
+    # ceiling hi - margin) every front force breaks both a little; the cell goes to the one nearest the
+    # reference the edge bands measure departures from (friction on the K_b line, or the ideal split), where
+    # interpolation toward an infeasible neighbour's fallback adds no grip excess. It stays within the rules
+    # besides grip, and within grip as the checker counts it: for a parallel table each axle may carry what
+    # friction on the K_b line alone puts there, so the cell leaves the grip band only as far as the cures
+    # themselves asked. The NLP does not solve such a cell again (its margins leave it no point)
     clash = (tight.hi_n > 0) & (tight.lo_n > 0) & (lo + tight.lo_n > hi - tight.hi_n) & feasible
     if np.any(clash):
         if spec.architecture == "parallel":
@@ -432,6 +434,8 @@ def reduce_points(problem, spec: DesignSpec, decel_g, speed_mps, soc, mu,
             high = np.minimum(rules_hi, np.maximum(grip_hi, kb))
         else:
             ref, low, high = target, lo, hi
+        low = np.maximum(low, hi - tight.hi_n)  # (low <= high: both ends of the cures' gap lie within the band)
+        high = np.minimum(high, lo + tight.lo_n)
         pin = np.clip(ref, low, np.maximum(low, high))
         hi_t = np.where(clash, pin, hi_t)
         lo_t = np.where(clash, pin, lo_t)

@@ -70,6 +70,46 @@ def test_clashing_margins_pin_a_parallel_cell_to_the_kb_line():
     assert red.f1_hi_n[0] == pytest.approx(g1 - 0.5, abs=1e-6)
 
 
+def reg_ideal_front_n(z):
+    """SC19 front force of the ideal split in R13H Annex 5's frame (static + z h P/l, no aero) [N] at rate z."""
+    m, a, l, h = 253.0, 0.838, 1.525, 0.295
+    return m * G * z * (l - a + z * h) / l
+
+
+def test_a_clash_pins_to_the_nearer_cure_when_the_reference_is_outside_their_gap():
+    """The pin is the front force nearest the K_b line within the gap between the two cures' demands (floor
+    lo + margin, ceiling hi - margin), so a cell leaves grip only as far as the cures asked."""
+    pb = load_problem("sc19")
+    spec = DesignSpec.from_problem(pb, "parallel", "grid")
+    units = len(pb.powertrain.units)
+
+    def reduced(z, v, mu, lo_n, hi_n):
+        t = Tightening(one(lo_n), one(hi_n), np.zeros((units, 1)), one(0.0))
+        return reduce_points(pb, spec, z, v, 0.5, mu, t)
+
+    # the 2 N cell: band [F - g2, g1] 2 N wide above the K_b line; cures 1 N up and 2.5 N down leave the gap
+    # [g1 - 2.5, F - g2 + 1], whose lower end is nearest the K_b line (0.5 N below the rear's grip floor)
+    g1, g2, f = sc19_grip_n(Z, V, MU)
+    red = reduced(Z, V, MU, 1.0, 2.5)
+    assert bool(red.pinned[0]) and 0.7 * f < g1 - 2.5 < f - g2
+    assert red.f1_lo_n[0] == pytest.approx(g1 - 2.5, abs=1e-6) and red.f1_hi_n[0] == pytest.approx(g1 - 2.5, abs=1e-6)
+    # 0.5 g at 55 km/h on a wet track (mu 0.5): the K_b line over-brakes the front by ~77 N; R13H's stability
+    # rule floors the front at the ideal split of Annex 5's loads; cures 150 N up from that floor and 10 N down
+    # from grip: the gap's upper end (floor + 150 N) is nearest the K_b line
+    z, v, mu = 0.5, 55.0 / 3.6, 0.5
+    g1, g2, f = sc19_grip_n(z, v, mu)
+    floor = max(f - g2, reg_ideal_front_n(z))
+    assert 0.7 * f > g1 + 50.0 and floor == pytest.approx(reg_ideal_front_n(z))
+    assert g1 - 10.0 < floor + 150.0 < 0.7 * f
+    red = reduced(z, v, mu, 150.0, 10.0)
+    assert bool(red.pinned[0])
+    assert red.f1_lo_n[0] == pytest.approx(floor + 150.0, abs=1e-6)
+    assert red.f1_hi_n[0] == pytest.approx(floor + 150.0, abs=1e-6)
+    # beyond grip (no split is safe: the fallback) nothing is pinned, whatever the margins
+    red = reduced(1.6, V, MU, 5.0, 5.0)
+    assert not bool(red.axles_feasible[0]) and not bool(red.pinned[0])
+
+
 def test_the_pinned_cell_is_solved_at_the_pin():
     """The pipeline's solution at a pinned cell keeps its front force on the K_b line (the NLP, whose margins
     leave it no point, does not replace it) and stores regen there."""
@@ -77,12 +117,16 @@ def test_the_pinned_cell_is_solved_at_the_pin():
     spec = DesignSpec.from_problem(pb, "parallel", "grid")
     units = len(pb.powertrain.units)
     t = Tightening(one(1.0), one(8.5), np.zeros((units, 1)), one(0.0))
-    sol = solve_points(pb, spec, one(Z), one(V), one(0.5), one(MU), t)
-    rf, rr, ff, fr = sol.forces_n[:, 0]
     _, _, f = sc19_grip_n(Z, V, MU)
-    assert bool(sol.feasible[0]) and rf + rr > 100.0
-    assert ff + fr + rf + rr == pytest.approx(f, abs=1e-6)
-    assert ff + rf == pytest.approx(0.7 * f, abs=1e-3)
+    for solver in ("auto", "nlp"):  # 'nlp': every feasible point to the NLP, but a pinned one
+        sol = solve_points(pb, spec, one(Z), one(V), one(0.5), one(MU), t, solver=solver)
+        rf, rr, ff, fr = sol.forces_n[:, 0]
+        assert bool(sol.feasible[0]) and rf + rr > 100.0
+        assert ff + fr + rf + rr == pytest.approx(f, abs=1e-6)
+        assert ff + rf == pytest.approx(0.7 * f, abs=1e-3)
+        assert sol.counts["nlp"] == 0
+    free = Tightening(one(0.0), one(0.0), np.zeros((units, 1)), one(0.0))
+    assert solve_points(pb, spec, one(Z), one(V), one(0.5), one(MU), free, solver="nlp").counts["nlp"] == 1
 
 
 def test_clashing_margins_pin_a_series_cell_to_the_ideal_split():
