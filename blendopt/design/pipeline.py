@@ -118,10 +118,10 @@ class PointPipeline:
         regen = np.where(feasible[None, :], fp.regen_n, 0.0) if infos else np.zeros((0, n))
         status = np.full(n, STATUS_FAST, dtype=object)
         use_nlp = feasible & (~fp.applies if self.solver == "auto" else np.ones(n, bool))
-        if red.pinned is not None and cert.supported:
+        if red.clash_pinned is not None and cert.supported:
             # a front force pinned between clashing margins (reduce_points): the margins leave the NLP no point;
-            # the search's (feasible at the pinned force) stands
-            use_nlp &= ~red.pinned
+            # the fast path's or the search's point (feasible at the pinned force) stands
+            use_nlp &= ~red.clash_pinned
         if not infos:
             use_nlp[:] = False
         counts = {"fast_path": int((feasible & ~use_nlp).sum()), "nlp": int(use_nlp.sum()), "nlp_kept_search": 0,

@@ -282,9 +282,9 @@ class Reduced:
         Front share of the friction line K_b/(1+K_b) (parallel architecture).
     architecture : str
         'series' or 'parallel'.
-    pinned : ndarray of bool, optional
-        Points whose front force the clash of two back-off margins pinned to the reference (the K_b line's
-        share, or the ideal split): f1_lo_n = f1_hi_n there.
+    clash_pinned : ndarray of bool, optional
+        Points whose front force the clash of two back-off margins pinned nearest the reference (the K_b
+        line's share, or the ideal split) within the gap between them: f1_lo_n = f1_hi_n there.
     """
 
     decel_g: np.ndarray
@@ -303,7 +303,7 @@ class Reduced:
     battery_w: np.ndarray
     front_share: float
     architecture: str
-    pinned: np.ndarray | None = None  # per point: the front force pinned where two margins clash (no NLP there)
+    clash_pinned: np.ndarray | None = None  # per point: the front force pinned where two margins clash (no NLP there)
 
     @property
     def size(self) -> int:
@@ -420,8 +420,8 @@ def reduce_points(problem, spec: DesignSpec, decel_g, speed_mps, soc, mu,
     # rear's on the other (next to the grip edge, where a parallel car's K_b line meets the ideal split), each
     # cure pushing the cell toward the other's violation. Between the two cures' demands (floor lo + margin,
     # ceiling hi - margin) every front force breaks both a little; the cell goes to the one nearest the
-    # reference the edge bands measure departures from (friction on the K_b line, or the ideal split), where
-    # interpolation toward an infeasible neighbour's fallback adds no grip excess. It stays within the rules
+    # reference the edge bands measure departures from (friction on the K_b line, or the ideal split: at the
+    # reference, interpolation toward an infeasible neighbour's fallback adds no grip excess). It stays within the rules
     # besides grip, and within grip as the checker counts it: for a parallel table each axle may carry what
     # friction on the K_b line alone puts there, so the cell leaves the grip band only as far as the cures
     # themselves asked. The NLP does not solve such a cell again (its margins leave it no point)
@@ -451,7 +451,7 @@ def reduce_points(problem, spec: DesignSpec, decel_g, speed_mps, soc, mu,
                    f1_lo_n=lo_t, f1_hi_n=hi_t, f1_target_n=target, axles_feasible=feasible, cap_n=caps,
                    fade_cap_n=np.full(n, spec.fade_cap_n), battery_w=p_max,
                    front_share=problem.brakes.front_share, architecture=spec.architecture,
-                   pinned=clash)
+                   clash_pinned=clash)
 
 
 def ideal_fallback_n(problem, decel_g, speed_mps, spec: DesignSpec | None = None):

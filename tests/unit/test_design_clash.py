@@ -56,16 +56,16 @@ def test_clashing_margins_pin_a_parallel_cell_to_the_kb_line():
         return reduce_points(pb, spec, Z, V, 0.5, MU, t)
 
     red = reduced(1.0, 8.5)  # the back-off's margins at that cell: 1 N above the rear's floor, 8.5 N below grip
-    assert bool(red.pinned[0])
+    assert bool(red.clash_pinned[0])
     # friction and regen on the 70:30 line: the rear's excess is the K_b line's own, which the checker allows
     assert red.f1_lo_n[0] == pytest.approx(0.7 * f, abs=1e-6)
     assert red.f1_hi_n[0] == pytest.approx(0.7 * f, abs=1e-6)
     # one margin alone (or two that leave a band) is not a clash: the old bounds, grip by hand
     red = reduced(5.0, 0.0)
-    assert not bool(red.pinned[0])
+    assert not bool(red.clash_pinned[0])
     assert red.f1_lo_n[0] == pytest.approx(g1, abs=1e-6) and red.f1_hi_n[0] == pytest.approx(g1, abs=1e-6)
     red = reduced(0.5, 0.5)
-    assert not bool(red.pinned[0])
+    assert not bool(red.clash_pinned[0])
     assert red.f1_lo_n[0] == pytest.approx(f - g2 + 0.5, abs=1e-6)
     assert red.f1_hi_n[0] == pytest.approx(g1 - 0.5, abs=1e-6)
 
@@ -91,7 +91,7 @@ def test_a_clash_pins_to_the_nearer_cure_when_the_reference_is_outside_their_gap
     # [g1 - 2.5, F - g2 + 1], whose lower end is nearest the K_b line (0.5 N below the rear's grip floor)
     g1, g2, f = sc19_grip_n(Z, V, MU)
     red = reduced(Z, V, MU, 1.0, 2.5)
-    assert bool(red.pinned[0]) and 0.7 * f < g1 - 2.5 < f - g2
+    assert bool(red.clash_pinned[0]) and 0.7 * f < g1 - 2.5 < f - g2
     assert red.f1_lo_n[0] == pytest.approx(g1 - 2.5, abs=1e-6) and red.f1_hi_n[0] == pytest.approx(g1 - 2.5, abs=1e-6)
     # 0.5 g at 55 km/h on a wet track (mu 0.5): the K_b line over-brakes the front by ~77 N; R13H's stability
     # rule floors the front at the ideal split of Annex 5's loads; cures 150 N up from that floor and 10 N down
@@ -102,12 +102,12 @@ def test_a_clash_pins_to_the_nearer_cure_when_the_reference_is_outside_their_gap
     assert 0.7 * f > g1 + 50.0 and floor == pytest.approx(reg_ideal_front_n(z))
     assert g1 - 10.0 < floor + 150.0 < 0.7 * f
     red = reduced(z, v, mu, 150.0, 10.0)
-    assert bool(red.pinned[0])
+    assert bool(red.clash_pinned[0])
     assert red.f1_lo_n[0] == pytest.approx(floor + 150.0, abs=1e-6)
     assert red.f1_hi_n[0] == pytest.approx(floor + 150.0, abs=1e-6)
     # beyond grip (no split is safe: the fallback) nothing is pinned, whatever the margins
     red = reduced(1.6, V, MU, 5.0, 5.0)
-    assert not bool(red.axles_feasible[0]) and not bool(red.pinned[0])
+    assert not bool(red.axles_feasible[0]) and not bool(red.clash_pinned[0])
 
 
 def test_the_pinned_cell_is_solved_at_the_pin():
@@ -149,5 +149,5 @@ def test_clashing_margins_pin_a_series_cell_to_the_ideal_split():
     ideal = f * n1 / w
     t = Tightening(one(200.0), one(200.0), np.zeros((1, 1)), one(0.0))
     red = reduce_points(pb, spec, z, v, 0.5, mu, t)
-    assert bool(red.pinned[0])
+    assert bool(red.clash_pinned[0])
     assert red.f1_lo_n[0] == pytest.approx(ideal, abs=1e-6) and red.f1_hi_n[0] == pytest.approx(ideal, abs=1e-6)
