@@ -64,7 +64,9 @@ def summary_lines(table) -> list[str]:
                      f"{'none' if cap is None else f'{cap:g} N'}; decel_g input: {d.get('decel_axis')}")
     if "backoff" in m:
         b = m["backoff"]
-        lines.append(f"back-off: {b['rounds']} round(s), {b['cells_tightened']} cells tightened, cost "
+        lost = b.get("cells_made_fallback", 0)
+        lines.append(f"back-off: {b['rounds']} round(s), {b['cells_tightened']} cells tightened"
+                     + (f", {lost} cells left to the fallback" if lost else "") + ", cost "
                      f"{b['stored_power_cost_pct']:.4f} % of the table's stored power (worst cell "
                      f"{b['stored_power_cost_max_w']:.3g} W); before it: {b['before']['over_1_n']} points over 1 N")
     return lines

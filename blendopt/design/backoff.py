@@ -485,6 +485,7 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
     tight = Tightening.zeros(n, len(infos)) if initial is None else Tightening(
         initial.lo_n.copy(), initial.hi_n.copy(), initial.cap_n.copy(), initial.battery_w.copy())
     stored0 = sol.stored_w.copy()
+    feasible0 = sol.feasible.copy()
     history = []
     first = None
     clean = 0
@@ -550,6 +551,8 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
         "clean_n": BACKOFF_CLEAN_N,
         "before": first,
         "after": history[-1],
+        # feasible cells the margins left no reachable split (they hold the fallback now)
+        "cells_made_fallback": int((feasible0 & ~sol.feasible).sum()),
         "cells_tightened": int(((tight.lo_n > 0) | (tight.hi_n > 0) | (tight.battery_w > 0)
                                 | np.any(tight.cap_n > 0, axis=0)).sum()),
         "stored_power_cost_pct": 100.0 * cost / total0 if total0 > 0 else 0.0,

@@ -53,7 +53,7 @@ def cache_dir() -> Path:
 SUFFIX = ".npz"  # the cache's file format (table_to_npz); earlier versions wrote .json entries, never read now
 NPZ_ARRAYS = ("values", "fallback", "feasible", "status_names", "status_codes", "gap_w", "stored_power_w")
 
-DESIGN_REVISION = 16  # bump when the designer's output changes for the same problem and version (11: table_digest; 12: issue 21's rule set and braking-rate axis; 13: node pairs at a cut-off without fade and where an axle's minimum-rate cap crosses the demand, exact ties of two allocations to the front; 14: a final check over 1 N sends its points back to the back-off; 15: meta.backoff.final_retries on every table; 16: a cell whose two margins clash is pinned nearest the reference within their gap; four random points per grid box in each back-off round; no margin on a fallback cell)
+DESIGN_REVISION = 17  # bump when the designer's output changes for the same problem and version (11: table_digest; 12: issue 21's rule set and braking-rate axis; 13: node pairs at a cut-off without fade and where an axle's minimum-rate cap crosses the demand, exact ties of two allocations to the front; 14: a final check over 1 N sends its points back to the back-off; 15: meta.backoff.final_retries on every table; 16: a cell whose two margins clash is pinned nearest the reference within their gap; four random points per grid box in each back-off round; no margin on a fallback cell; 17: the pin within the cures' gap (16 as first committed pinned to the K_b line itself), meta.backoff.cells_made_fallback)
 
 
 def cache_key(problem, architecture: str, kind: str = "grid") -> str:

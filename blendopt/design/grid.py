@@ -154,6 +154,7 @@ def design_table(problem, architecture: str, kind: str = "grid", *, solver: str 
         extra["backoff"] = {**prev, "final_retries": retries, "after": more["after"],
                             "rounds": prev["rounds"] + more["rounds"], "converged": more["converged"],
                             "cells_tightened": more["cells_tightened"],
+                            "cells_made_fallback": prev["cells_made_fallback"] + more["cells_made_fallback"],
                             "stored_power_cost_pct": prev["stored_power_cost_pct"] + more["stored_power_cost_pct"],
                             "stored_power_cost_max_w": max(prev["stored_power_cost_max_w"],
                                                            more["stored_power_cost_max_w"])}

@@ -434,7 +434,9 @@ def reduce_points(problem, spec: DesignSpec, decel_g, speed_mps, soc, mu,
             high = np.minimum(rules_hi, np.maximum(grip_hi, kb))
         else:
             ref, low, high = target, lo, hi
-        low = np.maximum(low, hi - tight.hi_n)  # (low <= high: both ends of the cures' gap lie within the band)
+        # (low <= high: the gap's floor hi - margin is below hi <= high, its ceiling lo + margin above lo >= low,
+        # and the clash puts the floor below the ceiling)
+        low = np.maximum(low, hi - tight.hi_n)
         high = np.minimum(high, lo + tight.lo_n)
         pin = np.clip(ref, low, np.maximum(low, high))
         hi_t = np.where(clash, pin, hi_t)
