@@ -404,6 +404,12 @@ RULE_AXES = {"front_grip": ("decel_g", "speed_kmh", "mu", "lateral_g"),
 # four none did, and the urban tables' design time rose by 3-12 %)
 BACKOFF_BOX_POINTS = 4
 BACKOFF_CLEAN_ROUNDS = 2
+# every grid edge's midpoint along these axes is checked in each round (check_table's edge_axes): where the battery
+# binds at both ends of a speed interval the regen force P / (v eta) is convex in speed and the DC power of the
+# interpolated forces (their losses grow with the force squared) is most over the limit mid-interval; random
+# points found it at 2 of 16 fresh 100,000-point seeds on the SC19's robust table (up to 2.9 N at 22.5 km/h,
+# SoC 0.9995), with these midpoints at none
+BACKOFF_EDGE_AXES = ("speed_kmh",)
 # a round is clean when no point breaks a rule by more than this [N] (the issue's threshold); points between
 # BACKOFF_TOL_N and it are still cured. Next to the grip edge the pinned cells leave no room for a margin and
 # interpolation keeps some grip excess there (0.5-0.85 N before clashing margins were pinned to the reference,
@@ -459,7 +465,8 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
     """Tighten the cells around every violation the checker finds until none is left.
 
     Each round checks the table (cells, box centres, ``check_points`` fresh
-    random points and :data:`BACKOFF_BOX_POINTS` in every grid box); for each violating point the margin that cures its rule
+    random points, :data:`BACKOFF_BOX_POINTS` in every grid box and the midpoint of every grid edge along
+    :data:`BACKOFF_EDGE_AXES`); for each violating point the margin that cures its rule
     (front force ceiling or floor, a motor's limit, the battery's) grows by 1.5
     times the violation plus 0.1 N at the corners of its box on the axes the
     rule's limit depends on, at every node of the others
@@ -494,7 +501,8 @@ def back_off(problem, spec: DesignSpec, axes, sol: PointSolutions, check_points:
         table = table_from_solutions(problem, spec, axes, sol)
         # fresh random points every round, and one in every grid box (narrow boxes get their share)
         res = (first_check if rnd == 0 and first_check is not None
-               else check_table(problem, table, check_points, seed=seed0 + rnd, box_points=BACKOFF_BOX_POINTS))
+               else check_table(problem, table, check_points, seed=seed0 + rnd, box_points=BACKOFF_BOX_POINTS,
+                                edge_axes=BACKOFF_EDGE_AXES))
         summary = res.summary()
         history.append(summary)
         if first is None:

@@ -156,12 +156,14 @@ def check_forces(problem, table_meta: dict, decel_g, speed_mps, soc, mu, ff, fr,
 
 
 def check_table(problem, table: LookupTable, points: int = 100_000, seed: int = 0, include_cells: bool = True,
-                include_centres: bool = True, box_points: int = 0) -> CheckResult:
+                include_centres: bool = True, box_points: int = 0, edge_axes: tuple[str, ...] = ()) -> CheckResult:
     """Check a table at its cells, the centres of its grid boxes and ``points`` random points.
 
     ``box_points`` adds that many random points inside every grid box (the
     back-off's rounds use one: uniform points rarely land in the narrow boxes
-    of the fade band or the SoC taper's top).
+    of the fade band or the SoC taper's top). ``edge_axes`` adds the midpoint of every grid edge along each
+    axis named (at the nodes of the others): where a limit that is convex along that axis binds at both ends
+    (the battery's F = P / v along speed), the straight line between two cells is furthest above it there.
 
     Infeasible cells (and points whose box touches one) are where the
     fallback applies; they are checked like every other point. Points whose
@@ -182,6 +184,13 @@ def check_table(problem, table: LookupTable, points: int = 100_000, seed: int = 
     if include_centres:
         mids = [0.5 * (a.values[1:] + a.values[:-1]) for a in axes]
         grids = np.meshgrid(*mids, indexing="ij")
+        sets.append(np.stack([g.ravel() for g in grids], axis=1))
+    for name in edge_axes:
+        if name not in table.axis_names:
+            continue
+        k = table.axis_names.index(name)
+        vals = [a.values if j != k else 0.5 * (a.values[1:] + a.values[:-1]) for j, a in enumerate(axes)]
+        grids = np.meshgrid(*vals, indexing="ij")
         sets.append(np.stack([g.ravel() for g in grids], axis=1))
     rng = np.random.default_rng(seed)
     if points:
