@@ -175,6 +175,18 @@ def _corrupt(table, name, delta):
     return t, cell
 
 
+def test_checker_edge_midpoints_are_every_speed_interval_s_middle_at_the_other_axes_nodes(small_table):
+    pb, table = small_table
+    names = table.axis_names
+    n = [a.values.size for a in table.axes]
+    k = names.index("speed_kmh")
+    res = check_table(pb, table, 0, include_cells=False, include_centres=False, edge_axes=("speed_kmh",))
+    assert res.decel_g.size == int(np.prod(n)) // n[k] * (n[k] - 1)
+    v = table.axes[k].values
+    assert np.allclose(np.unique(np.round(res.speed_mps * 3.6, 9)), np.round(0.5 * (v[1:] + v[:-1]), 9))
+    assert set(np.round(res.soc, 12)) == set(np.round(table.axes[names.index("soc")].values, 12))
+
+
 def test_certification_catches_a_table_that_gives_away_regen(small_table):
     pb, table = small_table
     bad, cell = _corrupt(table, "regen_front_n", -300.0)
