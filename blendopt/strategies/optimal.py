@@ -463,13 +463,15 @@ class OptimalTable(Strategy):
             x_f = np.minimum(phi * delta, rf)
             x_r = np.minimum(delta - x_f, rr)
             x_f = np.minimum(delta - x_r, rf)  # the rear ran out: the rest from the front
-            return x_f, x_r
+            every = delta >= tot  # all of it (exactly: (rf + rr) - rf need not round to rr)
+            return np.where(every, rf, x_f), np.where(every, rr, x_r)
 
         def fits(delta):
             x_f, x_r = removed(delta)
             return -self.capacity.dc_power_w(rf - x_f, rr - x_r, v) <= p_max
 
         hi = _fitting_end(fits, np.where(over, tot, 0.0), np.zeros_like(rf), iterations)  # the smallest Delta that fits
+        hi = np.where(over & (p_max <= 0.0), tot, hi)  # no budget at all: every newton goes, not all but ~1e-13 N
         x_f, x_r = removed(np.where(over, hi, 0.0))
         ff, fr = self._to_friction(ff, fr, x_f, x_r)
         return ff, fr, rf - x_f, rr - x_r
