@@ -7,7 +7,8 @@ motor envelope's chord), and the back-off (:func:`back_off`): the independent ch
 (:mod:`~blendopt.design.check`) evaluates the table between its cells, and the cells around every violation
 get the margin it calls for and are solved again, round after round, until fresh random points find none.
 A cell that gets both a front-grip and a rear-grip margin with no band left between them is pinned to the
-reference the edge bands measure from (:func:`~blendopt.design.reduce.reduce_points`).
+front force nearest the reference the edge bands measure from, within the gap between the two margins
+(:func:`~blendopt.design.reduce.reduce_points`).
 Used by :func:`blendopt.design.grid.design_table`, through the per-point pipeline of
 :mod:`~blendopt.design.pipeline`.
 """

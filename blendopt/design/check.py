@@ -155,6 +155,12 @@ def check_forces(problem, table_meta: dict, decel_g, speed_mps, soc, mu, ff, fr,
     return amount
 
 
+def _mesh(values) -> np.ndarray:
+    """Every combination of the per-axis ``values`` (C order) as rows of points."""
+    grids = np.meshgrid(*values, indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1)
+
+
 def check_table(problem, table: LookupTable, points: int = 100_000, seed: int = 0, include_cells: bool = True,
                 include_centres: bool = True, box_points: int = 0, edge_axes: tuple[str, ...] = ()) -> CheckResult:
     """Check a table at its cells, the centres of its grid boxes and ``points`` random points.
@@ -179,19 +185,16 @@ def check_table(problem, table: LookupTable, points: int = 100_000, seed: int = 
     highs = np.array([a.values[-1] for a in axes])
     sets = []
     if include_cells:
-        grids = np.meshgrid(*(a.values for a in axes), indexing="ij")
-        sets.append(np.stack([g.ravel() for g in grids], axis=1))
+        sets.append(_mesh([a.values for a in axes]))
     if include_centres:
         mids = [0.5 * (a.values[1:] + a.values[:-1]) for a in axes]
-        grids = np.meshgrid(*mids, indexing="ij")
-        sets.append(np.stack([g.ravel() for g in grids], axis=1))
+        sets.append(_mesh(mids))
     for name in edge_axes:
         if name not in table.axis_names:
             continue
         k = table.axis_names.index(name)
         vals = [a.values if j != k else 0.5 * (a.values[1:] + a.values[:-1]) for j, a in enumerate(axes)]
-        grids = np.meshgrid(*vals, indexing="ij")
-        sets.append(np.stack([g.ravel() for g in grids], axis=1))
+        sets.append(_mesh(vals))
     rng = np.random.default_rng(seed)
     if points:
         sets.append(lows + (highs - lows) * rng.random((points, len(axes))))
